@@ -1,0 +1,34 @@
+# slahmr: people and camera trajectories in one world frame, from monocular video.
+#
+# This file is a table of contents. Each rule file holds one step; all logic lives in the
+# `slahmr` package (one module per step), and `workflow/rules/common.smk` asks
+# `slahmr.pipeline.Plan` for sequences, chunks, paths and parameters.
+#
+# Layout:  {work_dir}/{dataset}/{seq}/frames.h5 (+ frames/)
+#          {work_dir}/{dataset}/{seq}/{chunk}/<step>.h5
+#          {work_dir}/logs/...  {work_dir}/benchmarks/...   {results_dir}/{dataset}/...
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+include: "workflow/rules/common.smk"
+
+
+wildcard_constraints:
+    dataset=r"[A-Za-z0-9_.-]+",
+    seq=r"[A-Za-z0-9_.+-]+",
+    chunk=r"all|[0-9]+-[0-9]+|shot-[0-9]+",
+
+
+include: "workflow/rules/frames.smk"
+
+
+rule all:
+    input:
+        final_targets(),
+    default_target: True

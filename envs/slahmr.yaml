@@ -1,0 +1,25 @@
+# Conda environment for `snakemake --use-conda`. Same pins as pyproject.toml (a test checks it).
+# The pip section is resolved relative to this file, so `-e ..` installs this checkout.
+channels:
+  - conda-forge
+  - nodefaults
+dependencies:
+  - python=3.11
+  - pip
+  - pip:
+      - torch==2.13.0
+      - snakemake>=9,<10
+      - pycolmap>=4.2,<4.3
+      - opencv-python-headless>=4.9
+      - h5py>=3.10
+      - pandas>=2.1
+      - numpy>=1.26
+      - scipy>=1.11
+      - pyyaml>=6
+      - jsonschema>=4.18
+      - pillow>=10
+      - tqdm>=4.66
+      - anny==0.6.2
+      - matplotlib>=3.8
+      - scikit-image>=0.22
+      - -e ..

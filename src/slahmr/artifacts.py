@@ -1,0 +1,484 @@
+"""The artifact contract: one HDF5 schema per pipeline step, defined here and nowhere else.
+
+Every step writes exactly one ``<step>.h5`` through :func:`write`, and every consumer reads it
+through :func:`read`. Both validate against the step's :class:`Schema`:
+
+* datasets: name (a path inside the file), dtype, symbolic shape, unit and coordinate frame;
+* root attributes: the step's metadata (fps, image size, ...), typed;
+* provenance (root attributes, written by :func:`write`): step, schema version, package version,
+  digest and JSON of the step's parameters, digests of the inputs, a digest of the content.
+
+Symbolic dimensions (``"T"``, ``"B"`` ...) must agree across all datasets of one file.
+Writes are atomic: a temporary file in the same folder, then ``os.replace``, so a killed run
+never leaves a file that looks complete. Readers raise :class:`~slahmr.ArtifactError` naming the
+file, the dataset and what was expected.
+
+Conventions used by the schemas (see ``docs/artifacts.md``, generated from this module):
+world-to-camera ``x_c = R x_w + t``, OpenCV camera axes (x right, y down, z forward), metres
+unless the unit says ``sfm`` (structure-from-motion units, before the scale is solved), seconds,
+pixels of the *extracted* frames, rotations as axis-angle.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import fnmatch
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from . import ArtifactError, __version__
+from ._util import canonical_json, digest_obj
+
+Dim = int | str | None  # fixed size, named size shared across the file, or any size
+
+
+@dataclass(frozen=True)
+class Field:
+    """One dataset of an artifact.
+
+    ``name`` may contain ``/`` (a group path) and may end in ``/*`` for a group holding any number
+    of datasets that all follow this spec (e.g. per-term loss curves).
+    """
+
+    name: str
+    dtype: str  # float32 | float64 | int32 | int64 | uint8 | bool | str
+    shape: tuple[Dim, ...]
+    doc: str
+    unit: str = ""
+    frame: str = ""
+    optional: bool = False
+    allow_nan: bool = False
+
+    @property
+    def is_pattern(self) -> bool:
+        return self.name.endswith("/*")
+
+
+@dataclass(frozen=True)
+class Attr:
+    """One root attribute of an artifact. ``type`` is float | int | str | bool | json."""
+
+    name: str
+    type: str
+    doc: str
+    unit: str = ""
+    optional: bool = False
+
+
+@dataclass(frozen=True)
+class Schema:
+    step: str
+    version: int
+    doc: str
+    fields: tuple[Field, ...]
+    attrs: tuple[Attr, ...] = ()
+    dims: Mapping[str, str] = field(default_factory=dict)  # symbol -> meaning, for the docs
+
+    def field(self, name: str) -> Field:
+        for f in self.fields:
+            if f.name == name or (f.is_pattern and fnmatch.fnmatch(name, f.name)):
+                return f
+        raise KeyError(name)
+
+
+PROVENANCE_ATTRS = (
+    Attr("slahmr_step", "str", "name of the step (and schema) that wrote the file"),
+    Attr("schema_version", "int", "version of the step's schema; readers refuse other versions"),
+    Attr("slahmr_version", "str", "package version that wrote the file"),
+    Attr("params", "json", "the step's resolved parameters"),
+    Attr("config_digest", "str", "sha256 (16 hex) of the canonical JSON of `params`"),
+    Attr("inputs", "json", "input name -> digest (file bytes, or an upstream artifact's content_digest)"),
+    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and step attributes"),
+    Attr("created_utc", "str", "ISO-8601 time of writing"),
+)
+
+_SCHEMAS: dict[str, Schema] = {}
+
+
+def register(schema: Schema) -> Schema:
+    if schema.step in _SCHEMAS:
+        raise ValueError(f"schema {schema.step!r} registered twice")
+    _SCHEMAS[schema.step] = schema
+    return schema
+
+
+def get_schema(step: str) -> Schema:
+    try:
+        return _SCHEMAS[step]
+    except KeyError:
+        raise ArtifactError(f"no artifact schema named {step!r}; known: {sorted(_SCHEMAS)}") from None
+
+
+def schemas() -> dict[str, Schema]:
+    return dict(_SCHEMAS)
+
+
+# --------------------------------------------------------------------------------------------
+# The schemas, one per step.
+# --------------------------------------------------------------------------------------------
+
+FRAMES = register(
+    Schema(
+        step="frames",
+        version=1,
+        doc="Frames extracted from a video or an image folder. The JPEG/PNG files live in the "
+        "folder named by the `frame_dir` attribute (relative to this file).",
+        dims={"N": "number of extracted frames"},
+        fields=(
+            Field("file_name", "str", ("N",), "image file name inside `frame_dir`, in time order"),
+            Field("source_index", "int64", ("N",), "0-based index of the frame in the source video or folder"),
+            Field("source_name", "str", ("N",), "source image file name (image folders) or `frame_<index>` (videos)"),
+            Field("timestamp", "float64", ("N",), "presentation time of the source frame, from the source start", unit="s"),
+            Field("image_size", "int32", ("N", 2), "size of the extracted image as (width, height)", unit="px"),
+        ),
+        attrs=(
+            Attr("fps", "float", "frame rate of the extracted sequence (the target rate, or the source rate)", unit="1/s"),
+            Attr("source_fps", "float", "frame rate of the source (images: the configured rate)", unit="1/s"),
+            Attr("source", "str", "path of the source video or image folder"),
+            Attr("source_kind", "str", "`video` or `images`"),
+            Attr("source_width", "int", "source width before rotation and scaling", unit="px"),
+            Attr("source_height", "int", "source height before rotation and scaling", unit="px"),
+            Attr("rotation_deg", "int", "clockwise rotation applied from the video's metadata (0, 90, 180, 270)", unit="deg"),
+            Attr("scale", "float", "extracted pixels per source pixel (after rotation); intrinsics scale by this"),
+            Attr("width", "int", "width of the extracted frames", unit="px"),
+            Attr("height", "int", "height of the extracted frames", unit="px"),
+            Attr("frame_dir", "str", "folder of the image files, relative to the artifact's folder"),
+        ),
+    )
+)
+
+
+# --------------------------------------------------------------------------------------------
+# Mechanism
+# --------------------------------------------------------------------------------------------
+
+_KIND = {"float32": "f", "float64": "f", "int32": "iu", "int64": "iu", "uint8": "u", "bool": "b", "str": "OUS"}
+
+
+@dataclass
+class Artifact(Mapping[str, np.ndarray]):
+    """A validated artifact: datasets (``art["name"]``), step attributes and provenance."""
+
+    path: Path
+    schema: Schema
+    data: dict[str, np.ndarray]
+    attrs: dict[str, Any]
+    provenance: dict[str, Any]
+    dims: dict[str, int]
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self.data[key]
+        except KeyError:
+            raise KeyError(f"{self.path}: no dataset {key!r} in this {self.schema.step} artifact") from None
+
+    def __iter__(self):
+        return iter(self.data)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def group(self, prefix: str) -> dict[str, np.ndarray]:
+        """Datasets under ``prefix/`` keyed by their name inside the group."""
+        p = prefix.rstrip("/") + "/"
+        return {k[len(p):]: v for k, v in self.data.items() if k.startswith(p)}
+
+    @property
+    def content_digest(self) -> str:
+        return self.provenance["content_digest"]
+
+
+def _coerce(f: Field, value: Any) -> np.ndarray:
+    if f.dtype == "str":
+        arr = np.asarray(value, dtype=object)
+        return np.vectorize(str, otypes=[object])(arr) if arr.size else arr.astype(object)
+    arr = np.asarray(value)
+    if arr.dtype.kind not in _KIND[f.dtype] and not (f.dtype.startswith("float") and arr.dtype.kind in "iub"):
+        raise TypeError(f"dtype {arr.dtype} does not fit {f.dtype}")
+    return arr.astype(f.dtype, copy=False)
+
+
+def _check_shape(where: str, f: Field, shape: tuple[int, ...], dims: dict[str, int]) -> None:
+    want = f.shape
+    if len(shape) != len(want):
+        raise ArtifactError(f"{where}: expected {len(want)} dimensions {_fmt_shape(want)}, found shape {shape}")
+    for axis, (got, exp) in enumerate(zip(shape, want)):
+        if exp is None:
+            continue
+        if isinstance(exp, int):
+            if got != exp:
+                raise ArtifactError(f"{where}: expected shape {_fmt_shape(want)}, found {shape} (axis {axis})")
+        elif exp in dims and dims[exp] != got:
+            raise ArtifactError(
+                f"{where}: expected shape {_fmt_shape(want)} with {exp}={dims[exp]} (from other datasets), found {shape}"
+            )
+        else:
+            dims[exp] = got
+
+
+def _fmt_shape(shape: tuple[Dim, ...]) -> str:
+    return "(" + ", ".join("*" if d is None else str(d) for d in shape) + ")"
+
+
+def _check_attr(where: str, a: Attr, value: Any) -> Any:
+    ok = {
+        "float": lambda v: isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool),
+        "int": lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)),
+        "str": lambda v: isinstance(v, str),
+        "bool": lambda v: isinstance(v, (bool, np.bool_)),
+        "json": lambda v: True,
+    }[a.type]
+    if not ok(value):
+        raise ArtifactError(f"{where}: attribute {a.name!r} must be {a.type}, found {type(value).__name__} {value!r}")
+    if a.type == "float":
+        return float(value)
+    if a.type == "int":
+        return int(value)
+    if a.type == "bool":
+        return bool(value)
+    return value
+
+
+def _validate(where: str, schema: Schema, data: Mapping[str, Any], attrs: Mapping[str, Any]):
+    """Check datasets and attributes against ``schema``; return (coerced data, coerced attrs, dims)."""
+    dims: dict[str, int] = {}
+    out: dict[str, np.ndarray] = {}
+    for name in data:
+        try:
+            schema.field(name)
+        except KeyError:
+            raise ArtifactError(f"{where}: dataset {name!r} is not part of the {schema.step} schema v{schema.version}") from None
+    for f in schema.fields:
+        names = [n for n in data if fnmatch.fnmatch(n, f.name)] if f.is_pattern else ([f.name] if f.name in data else [])
+        if not names and not f.optional and not f.is_pattern:
+            raise ArtifactError(f"{where}: missing dataset {f.name!r} ({f.dtype} {_fmt_shape(f.shape)}: {f.doc})")
+        for n in names:
+            w = f"{where}: dataset {n!r}"
+            try:
+                arr = _coerce(f, data[n])
+            except (TypeError, ValueError) as e:
+                raise ArtifactError(f"{w}: expected {f.dtype} {_fmt_shape(f.shape)}: {e}") from None
+            _check_shape(w, f, arr.shape, dims)
+            if arr.dtype.kind == "f" and not f.allow_nan and not np.isfinite(arr).all():
+                bad = np.argwhere(~np.isfinite(arr))[0]
+                raise ArtifactError(f"{w}: non-finite value at index {tuple(int(i) for i in bad)} (NaN/inf not allowed)")
+            out[n] = arr
+    known = {a.name: a for a in schema.attrs}
+    for name in attrs:
+        if name not in known:
+            raise ArtifactError(f"{where}: attribute {name!r} is not part of the {schema.step} schema v{schema.version}")
+    out_attrs = {}
+    for a in schema.attrs:
+        if a.name not in attrs or attrs[a.name] is None:
+            if not a.optional:
+                raise ArtifactError(f"{where}: missing attribute {a.name!r} ({a.type}: {a.doc})")
+            continue
+        out_attrs[a.name] = _check_attr(where, a, attrs[a.name])
+    return out, out_attrs, dims
+
+
+def _content_digest(data: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(data):
+        arr = data[name]
+        h.update(name.encode())
+        h.update(str(arr.shape).encode())
+        if arr.dtype == object:
+            h.update("\x00".join(arr.ravel().tolist()).encode())
+        else:
+            h.update(str(arr.dtype).encode())
+            h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(canonical_json(dict(attrs)).encode())
+    return h.hexdigest()[:16]
+
+
+def input_digest(path: str | os.PathLike) -> str:
+    """Digest of an input for provenance: an artifact's content digest, else the file/folder bytes."""
+    from ._util import digest_path
+
+    p = Path(path)
+    if p.suffix == ".h5" and p.is_file():
+        try:
+            with h5py.File(p, "r") as h:
+                d = h.attrs.get("content_digest")
+                if d is not None:
+                    return str(d)
+        except OSError:
+            pass
+    return digest_path(p)
+
+
+def write(
+    path: str | os.PathLike,
+    step: str,
+    data: Mapping[str, Any],
+    attrs: Mapping[str, Any] | None = None,
+    *,
+    params: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, str | os.PathLike] | None = None,
+) -> Path:
+    """Validate ``data``/``attrs`` against the ``step`` schema and write the artifact atomically.
+
+    ``inputs`` maps input names to paths; their digests (see :func:`input_digest`) go into the
+    provenance. Returns the final path.
+    """
+    path = Path(path)
+    schema = get_schema(step)
+    data, attrs, _ = _validate(f"{path} (writing)", schema, data, attrs or {})
+    params = dict(params or {})
+    prov = {
+        "slahmr_step": schema.step,
+        "schema_version": schema.version,
+        "slahmr_version": __version__,
+        "params": canonical_json(params),
+        "config_digest": digest_obj(params),
+        "inputs": canonical_json({k: input_digest(v) for k, v in (inputs or {}).items()}),
+        "content_digest": _content_digest(data, attrs),
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as h:
+            for name, arr in data.items():
+                f = schema.field(name)
+                kw: dict[str, Any] = {}
+                if arr.dtype == object:
+                    arr = arr.astype(h5py.string_dtype())
+                elif arr.size >= 1024:
+                    kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+                ds = h.create_dataset(name, data=arr, **kw)
+                ds.attrs["doc"] = f.doc
+                if f.unit:
+                    ds.attrs["unit"] = f.unit
+                if f.frame:
+                    ds.attrs["frame"] = f.frame
+            for k, v in attrs.items():
+                h.attrs[k] = json.dumps(v) if schema_attr(schema, k).type == "json" else v
+            for k, v in prov.items():
+                h.attrs[k] = v
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def schema_attr(schema: Schema, name: str) -> Attr:
+    for a in schema.attrs:
+        if a.name == name:
+            return a
+    raise KeyError(name)
+
+
+def read(path: str | os.PathLike, step: str) -> Artifact:
+    """Open and validate an artifact written by ``step``. Raises ArtifactError on any mismatch."""
+    path = Path(path)
+    schema = get_schema(step)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: {step} artifact not found")
+    try:
+        h = h5py.File(path, "r")
+    except OSError as e:
+        raise ArtifactError(f"{path}: cannot open as HDF5 (truncated or not an artifact): {e}") from None
+    with h:
+        got_step = h.attrs.get("slahmr_step")
+        if got_step != schema.step:
+            raise ArtifactError(f"{path}: expected a {schema.step!r} artifact, found slahmr_step={got_step!r}")
+        ver = h.attrs.get("schema_version")
+        if ver != schema.version:
+            raise ArtifactError(
+                f"{path}: {schema.step} schema version {ver} found, this slahmr reads version {schema.version}; rerun the step"
+            )
+        data: dict[str, Any] = {}
+        try:
+            h.visititems(lambda name, obj: data.__setitem__(name, _load(obj)) if isinstance(obj, h5py.Dataset) else None)
+        except OSError as e:
+            raise ArtifactError(f"{path}: cannot read datasets (file damaged): {e}") from None
+        prov_names = {a.name for a in PROVENANCE_ATTRS}
+        attrs = {}
+        for k, v in h.attrs.items():
+            if k in prov_names:
+                continue
+            try:
+                a = schema_attr(schema, k)
+            except KeyError:
+                raise ArtifactError(f"{path}: unexpected attribute {k!r} for a {schema.step} artifact") from None
+            attrs[k] = json.loads(v) if a.type == "json" else _py(v)
+        prov = {k: _py(h.attrs[k]) for k in prov_names if k in h.attrs}
+    missing = prov_names - prov.keys()
+    if missing:
+        raise ArtifactError(f"{path}: missing provenance attributes {sorted(missing)}")
+    for k in ("params", "inputs"):
+        prov[k] = json.loads(prov[k])
+    data, attrs, dims = _validate(str(path), schema, data, attrs)
+    return Artifact(path=path, schema=schema, data=data, attrs=attrs, provenance=prov, dims=dims)
+
+
+def _load(ds: h5py.Dataset) -> np.ndarray:
+    if h5py.check_string_dtype(ds.dtype) is not None:
+        return np.asarray(ds.asstr()[()], dtype=object)
+    return ds[()]
+
+
+def _py(v: Any) -> Any:
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+# --------------------------------------------------------------------------------------------
+# Documentation
+# --------------------------------------------------------------------------------------------
+
+
+def markdown() -> str:
+    """The artifact reference (``docs/artifacts.md``), generated from the registered schemas."""
+    lines = [
+        "# Artifacts",
+        "",
+        "Generated by `slahmr schema --markdown` from `src/slahmr/artifacts.py`; do not edit by hand.",
+        "",
+        "Every pipeline step writes one HDF5 file. Conventions, unless a field says otherwise:",
+        "",
+        "- cameras are **world-to-camera**: `x_c = R x_w + t` (with the scale α: `x_c = R x_w + α t`);",
+        "- camera axes are **OpenCV**: x right, y down, z forward;",
+        "- lengths in **metres**; `sfm` = structure-from-motion units (before α is solved); times in seconds;",
+        "- pixels are those of the **extracted** frames (`frames.h5` `scale` relates them to the source);",
+        "- rotations are **axis-angle** (radians) unless the shape ends in (3, 3);",
+        "- joints are the 22 SMPL body joints in SMPL order; keypoints are COCO-17.",
+        "",
+        "Every file also carries these provenance attributes:",
+        "",
+        "| attribute | type | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [f"| `{a.name}` | {a.type} | {a.doc} |" for a in PROVENANCE_ATTRS]
+    for s in _SCHEMAS.values():
+        if s.step.startswith("_"):  # private (test) schemas
+            continue
+        lines += ["", f"## `{s.step}.h5` (schema v{s.version})", "", s.doc, ""]
+        if s.dims:
+            lines += ["Dimensions: " + "; ".join(f"`{k}` = {v}" for k, v in s.dims.items()) + ".", ""]
+        lines += ["| dataset | dtype | shape | unit | frame | meaning |", "|---|---|---|---|---|---|"]
+        for f in s.fields:
+            opt = " (optional)" if f.optional else ""
+            lines.append(f"| `{f.name}`{opt} | {f.dtype} | {_fmt_shape(f.shape)} | {f.unit} | {f.frame} | {f.doc} |")
+        if s.attrs:
+            lines += ["", "| attribute | type | unit | meaning |", "|---|---|---|---|"]
+            for a in s.attrs:
+                opt = " (optional)" if a.optional else ""
+                lines.append(f"| `{a.name}`{opt} | {a.type} | {a.unit} | {a.doc} |")
+    return "\n".join(lines) + "\n"

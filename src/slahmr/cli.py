@@ -1,0 +1,79 @@
+"""The ``slahmr`` command: one sub-command per pipeline step, plus a few tools.
+
+Each sub-command lives in its step's module as two functions, ``add_arguments(parser)`` and
+``run(args)``; the module is imported only when its command runs, so ``slahmr frames`` does not
+pay for importing torch. Errors the package raises on purpose (:class:`slahmr.SlahmrError`) are
+printed as one line and exit with status 1; ``SLAHMR_DEBUG=1`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+
+from . import SlahmrError, __version__
+
+# command -> (module, one-line help). Keep in pipeline order.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
+    "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
+}
+
+
+def _setup_logging(verbosity: int) -> None:
+    level = logging.WARNING if verbosity < 0 else logging.DEBUG if verbosity > 0 else logging.INFO
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    for noisy in ("matplotlib", "PIL", "h5py"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+
+
+def _top_help() -> str:
+    width = max(map(len, COMMANDS))
+    lines = [f"usage: slahmr <command> [options]   (slahmr {__version__})", "", "commands:"]
+    lines += [f"  {name:<{width}}  {desc}" for name, (_, desc) in COMMANDS.items()]
+    lines += ["", "slahmr <command> --help shows a command's options."]
+    return "\n".join(lines)
+
+
+def build_parser(command: str) -> argparse.ArgumentParser:
+    module_name, desc = COMMANDS[command]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(prog=f"slahmr {command}", description=desc)
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    getattr(module, f"add_{command.replace('-', '_')}_arguments", getattr(module, "add_arguments", None))(parser)
+    parser.set_defaults(_run=getattr(module, f"run_{command.replace('-', '_')}", getattr(module, "run", None)))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_top_help())
+        return 0
+    if argv[0] == "--version":
+        print(__version__)
+        return 0
+    command = argv[0]
+    if command not in COMMANDS:
+        print(f"slahmr: unknown command {command!r}\n\n{_top_help()}", file=sys.stderr)
+        return 2
+    parser = build_parser(command)
+    args = parser.parse_args(argv[1:])
+    _setup_logging(-1 if args.quiet else args.verbose)
+    try:
+        result = args._run(args)
+    except SlahmrError as e:
+        if os.environ.get("SLAHMR_DEBUG"):
+            raise
+        print(f"slahmr {command}: error: {e}", file=sys.stderr)
+        return 1
+    return int(result or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Configuration: one JSON schema (``schemas/config.schema.yaml``) for the pipeline and every step.
+
+Snakemake validates ``config.yaml`` against the same file at start-up; the functions here do the
+same outside Snakemake (tests, ``slahmr <step> --params``) and resolve a step's parameters for
+one dataset (the dataset's ``steps`` overrides merged over the global ``steps`` section).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import json
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+from . import ConfigError
+
+
+@functools.cache
+def schema() -> dict:
+    text = resources.files("slahmr").joinpath("schemas/config.schema.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+def _with_defaults(validator_cls):
+    validate_props = validator_cls.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, schema):
+        if isinstance(instance, dict):
+            for prop, sub in properties.items():
+                if prop not in instance:
+                    default = _resolve(validator, sub).get("default", _MISSING)
+                    if default is not _MISSING:
+                        instance[prop] = copy.deepcopy(default)
+        yield from validate_props(validator, properties, instance, schema)
+
+    return jsonschema.validators.extend(validator_cls, {"properties": set_defaults})
+
+
+_MISSING = object()
+
+
+def _resolve(validator, sub: dict) -> dict:
+    """A property's schema with a local ``$ref`` folded in (siblings of ``$ref`` win)."""
+    if "$ref" in sub:
+        target = validator._resolver.lookup(sub["$ref"]).contents
+        return {**target, **{k: v for k, v in sub.items() if k != "$ref"}}
+    return sub
+
+
+_Validator = _with_defaults(jsonschema.Draft202012Validator)
+
+
+def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
+    instance = copy.deepcopy(instance)
+    full = sub_schema if sub_schema is schema() else {"$defs": schema()["$defs"], **sub_schema}
+    v = _Validator(full)
+    errors = sorted(v.iter_errors(instance), key=lambda e: list(e.absolute_path))
+    if errors:
+        msgs = []
+        for e in errors[:5]:
+            loc = ".".join(str(p) for p in e.absolute_path) or "(top level)"
+            msgs.append(f"{where}: {loc}: {e.message}")
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(msgs))
+    return instance
+
+
+def validate_config(config: Mapping[str, Any], where: str = "config") -> dict:
+    """Validate a whole configuration and return a copy with every default filled in."""
+    return _validate(dict(config), schema(), where)
+
+
+def load_config(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: configuration file not found") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    return validate_config(raw, str(path))
+
+
+def step_schema(step: str) -> dict:
+    props = schema()["properties"]["steps"]["properties"]
+    if step not in props:
+        raise ConfigError(f"unknown step {step!r}; known: {sorted(props)}")
+    return {k: v for k, v in props[step].items() if k != "default"}
+
+
+def step_params(step: str, overrides: Mapping[str, Any] | None = None, where: str | None = None) -> dict:
+    """A step's parameters: ``overrides`` validated against the step's schema, defaults filled."""
+    return _validate(dict(overrides or {}), step_schema(step), where or f"steps.{step}")
+
+
+def dataset_step_params(config: Mapping[str, Any], step: str, dataset: str) -> dict:
+    """Resolved parameters of ``step`` for ``dataset``: dataset overrides merged over ``steps.<step>``."""
+    base = dict(config.get("steps", {}).get(step, {}))
+    ds = next((d for d in config.get("datasets", []) if d["name"] == dataset), None)
+    if ds is None:
+        raise ConfigError(f"no dataset named {dataset!r} in the configuration")
+    merged = _deep_merge(base, ds.get("steps", {}).get(step, {}))
+    return step_params(step, merged, where=f"datasets[{dataset}].steps.{step}")
+
+
+def _deep_merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
+def parse_params_arg(text: str | None) -> dict:
+    """``--params`` value: inline JSON, or ``@path`` to a JSON/YAML file."""
+    if not text:
+        return {}
+    if text.startswith("@"):
+        p = Path(text[1:])
+        try:
+            return yaml.safe_load(p.read_text()) or {}
+        except FileNotFoundError:
+            raise ConfigError(f"{p}: params file not found") from None
+    try:
+        out = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--params is not valid JSON: {e}") from None
+    if not isinstance(out, dict):
+        raise ConfigError("--params must be a JSON object")
+    return out

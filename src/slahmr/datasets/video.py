@@ -1,0 +1,63 @@
+"""``video`` datasets: a folder of videos or image folders, one sequence each.
+
+Two layouts are recognised under ``root``:
+
+* plain: ``root/<name>.mp4`` (any video extension) and ``root/<name>/*.jpg|png``;
+* the official SLAHMR custom-video layout: ``root/videos/<seq>.mp4`` or ``root/images/<seq>/``
+  (with ``root/slahmr/track_preds/<seq>/`` and ``root/slahmr/shot_idcs/<seq>.json`` when the
+  official preprocessing already ran; used by the tracks step).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..frames import IMAGE_EXTS, VIDEO_EXTS, natural_key
+from . import register
+from .base import Adapter, Sequence, sanitize_name
+
+
+def _is_image_folder(p: Path) -> bool:
+    return p.is_dir() and any(c.suffix.lower() in IMAGE_EXTS for c in p.iterdir() if c.is_file())
+
+
+def _count_images(p: Path) -> int:
+    return sum(1 for c in p.iterdir() if c.is_file() and c.suffix.lower() in IMAGE_EXTS)
+
+
+@register
+class VideoAdapter(Adapter):
+    type = "video"
+
+    def discover(self) -> list[Sequence]:
+        self._require_root()
+        official = (self.root / "videos").is_dir() or (self.root / "images").is_dir()
+        seqs: dict[str, Sequence] = {}
+        fps = self.options.get("fps")
+        if official:
+            # images/<seq>/ wins over videos/<seq>.mp4: the official preprocessing extracted them already
+            for v in sorted((self.root / "videos").glob("*"), key=lambda p: natural_key(p.name)) if (self.root / "videos").is_dir() else []:
+                if v.suffix.lower() in VIDEO_EXTS:
+                    seqs[sanitize_name(v.stem)] = Sequence(sanitize_name(v.stem), v, extra=self._official_extra(v.stem))
+            img_root = self.root / "images"
+            for d in sorted(img_root.iterdir(), key=lambda p: natural_key(p.name)) if img_root.is_dir() else []:
+                if _is_image_folder(d):
+                    n = sanitize_name(d.name)
+                    seqs[n] = Sequence(n, d, fps=fps, n_frames=_count_images(d), extra=self._official_extra(d.name))
+        else:
+            for p in sorted(self.root.iterdir(), key=lambda p: natural_key(p.name)):
+                if p.is_file() and p.suffix.lower() in VIDEO_EXTS:
+                    seqs.setdefault(sanitize_name(p.stem), Sequence(sanitize_name(p.stem), p))
+                elif _is_image_folder(p):
+                    n = sanitize_name(p.name)
+                    seqs[n] = Sequence(n, p, fps=fps, n_frames=_count_images(p))
+        return list(seqs.values())
+
+    def _official_extra(self, stem: str) -> dict:
+        base = self.root / "slahmr"
+        extra = {}
+        if (base / "track_preds" / stem).is_dir():
+            extra["track_preds"] = base / "track_preds" / stem
+        if (base / "shot_idcs" / f"{stem}.json").is_file():
+            extra["shot_idcs"] = base / "shot_idcs" / f"{stem}.json"
+        return extra

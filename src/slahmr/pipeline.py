@@ -1,0 +1,97 @@
+"""The plan behind the Snakefile: datasets, sequences, chunks, artifact paths and step parameters.
+
+``workflow/rules/common.smk`` builds one :class:`Plan` from the validated config; every input
+function and ``rule all`` ask it. Keeping this here (not in the ``.smk`` files) makes the DAG logic
+importable and unit-testable without Snakemake.
+
+Artifact layout under ``work_dir``::
+
+    {work}/{dataset}/{seq}/frames.h5           + frames/   (per sequence)
+    {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
+    {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from . import ConfigError
+from ._util import canonical_json
+from .config import dataset_step_params, validate_config
+from .datasets import Adapter, Sequence, get_adapter
+
+PER_SEQUENCE_STEPS = ("frames",)
+
+
+class Plan:
+    def __init__(self, config: Mapping[str, Any]):
+        self.config = validate_config(config)
+        self.work_dir = Path(self.config["work_dir"])
+        self.results_dir = Path(self.config["results_dir"])
+        self.adapters: dict[str, Adapter] = {}
+        for spec in self.config["datasets"]:
+            if spec["name"] in self.adapters:
+                raise ConfigError(f"dataset name {spec['name']!r} is used twice")
+            self.adapters[spec["name"]] = get_adapter(spec)
+
+    # ---- discovery ------------------------------------------------------------------------
+
+    def datasets(self) -> list[str]:
+        return list(self.adapters)
+
+    def adapter(self, dataset: str) -> Adapter:
+        try:
+            return self.adapters[dataset]
+        except KeyError:
+            raise ConfigError(f"no dataset named {dataset!r}; configured: {self.datasets()}") from None
+
+    def sequences(self, dataset: str) -> list[Sequence]:
+        return self.adapter(dataset).sequences()
+
+    def sequence(self, dataset: str, seq: str) -> Sequence:
+        return self.adapter(dataset).sequence(seq)
+
+    def chunks(self, dataset: str, seq: str) -> list[str]:
+        a = self.adapter(dataset)
+        return a.chunks(a.sequence(seq))
+
+    # ---- paths ----------------------------------------------------------------------------
+
+    def artifact(self, step: str, dataset: str, seq: str, chunk: str | None = None) -> str:
+        base = self.work_dir / dataset / seq
+        if step in PER_SEQUENCE_STEPS:
+            return str(base / f"{step}.h5")
+        if chunk is None:
+            raise ValueError(f"step {step!r} is per chunk; give the chunk")
+        return str(base / chunk / f"{step}.h5")
+
+    def targets(self, step: str) -> list[str]:
+        """Artifacts of ``step`` for every sequence (and chunk) of every dataset."""
+        out = []
+        for ds in self.datasets():
+            for s in self.sequences(ds):
+                if step in PER_SEQUENCE_STEPS:
+                    out.append(self.artifact(step, ds, s.name))
+                else:
+                    out += [self.artifact(step, ds, s.name, c) for c in self.chunks(ds, s.name)]
+        return out
+
+    # ---- inputs and parameters -------------------------------------------------------------
+
+    def frame_source(self, dataset: str, seq: str) -> str:
+        return str(self.sequence(dataset, seq).frames)
+
+    def params(self, step: str, dataset: str, seq: str | None = None) -> dict:
+        """Resolved parameters of ``step`` for a dataset (and sequence-specific facts it implies)."""
+        p = dataset_step_params(self.config, step, dataset)
+        if step == "frames" and seq is not None:
+            s = self.sequence(dataset, seq)
+            if s.fps is not None:
+                p["image_fps"] = float(s.fps)
+        return p
+
+    def params_json(self, step: str, dataset: str, seq: str | None = None) -> str:
+        """Canonical JSON of :meth:`params`; a Snakemake param, so a change reruns the step."""
+        return canonical_json(self.params(step, dataset, seq))

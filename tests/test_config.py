@@ -1,0 +1,72 @@
+import pytest
+import yaml
+
+from conftest import REPO
+from slahmr import ConfigError
+from slahmr.config import dataset_step_params, load_config, parse_params_arg, step_params, validate_config
+
+
+def test_default_config_validates_and_fills_defaults():
+    cfg = load_config(REPO / "config.yaml")
+    assert cfg["work_dir"] and cfg["steps"]["frames"]["rotate"] is True
+    assert "seed" in cfg
+
+
+def test_workflow_schema_is_the_package_schema():
+    a = (REPO / "workflow" / "schemas" / "config.schema.yaml").read_text()
+    b = (REPO / "src" / "slahmr" / "schemas" / "config.schema.yaml").read_text()
+    assert a == b
+
+
+@pytest.mark.parametrize(
+    "cfg,msg",
+    [
+        ({"bogus": 1}, "'bogus' was unexpected"),
+        ({"datasets": [{"name": "x y", "type": "video", "root": "."}]}, "datasets.0.name"),
+        ({"datasets": [{"name": "x", "type": "mp4"}]}, "datasets.0.type"),
+        ({"datasets": [{"type": "video"}]}, "'name' is a required property"),
+        ({"steps": {"frames": {"fps": 0}}}, "steps.frames.fps"),
+        ({"steps": {"frames": {"start": "2"}}}, "steps.frames.start"),
+        ({"steps": {"frames": {"typo": 1}}}, "'typo' was unexpected"),
+        ({"seed": "zero"}, "seed"),
+    ],
+)
+def test_invalid_configs_name_the_key(cfg, msg):
+    with pytest.raises(ConfigError, match=msg):
+        validate_config(cfg)
+
+
+def test_load_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "none.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("datasets: [\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+
+
+def test_dataset_overrides_merge_over_global_step_params():
+    cfg = validate_config(
+        {
+            "steps": {"frames": {"fps": 15, "max_side": 640}},
+            "datasets": [{"name": "a", "type": "video", "root": ".", "steps": {"frames": {"fps": 10}}}, {"name": "b", "type": "video", "root": "."}],
+        }
+    )
+    assert dataset_step_params(cfg, "frames", "a")["fps"] == 10
+    assert dataset_step_params(cfg, "frames", "a")["max_side"] == 640
+    assert dataset_step_params(cfg, "frames", "b")["fps"] == 15
+    bad = validate_config({"datasets": [{"name": "c", "type": "video", "root": ".", "steps": {"frames": {"fps": -2}}}]})
+    with pytest.raises(ConfigError, match=r"datasets\[c\]\.steps\.frames: fps"):
+        dataset_step_params(bad, "frames", "c")
+
+
+def test_step_params_and_params_argument(tmp_path):
+    assert step_params("frames")["jpeg_quality"] == 95
+    assert parse_params_arg('{"fps": 12}') == {"fps": 12}
+    f = tmp_path / "p.yaml"
+    f.write_text(yaml.safe_dump({"fps": 5}))
+    assert parse_params_arg(f"@{f}") == {"fps": 5}
+    with pytest.raises(ConfigError, match="not valid JSON"):
+        parse_params_arg("{fps:")
+    with pytest.raises(ConfigError, match="unknown step"):
+        step_params("nope")

@@ -1,0 +1,1 @@
+../../src/slahmr/schemas/config.schema.yaml

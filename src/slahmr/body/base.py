@@ -1,0 +1,100 @@
+"""The body-model interface every backend implements (``anny`` by default, ``smplh`` exact).
+
+Parameters per person and frame follow the SMPL convention, whatever the backend:
+
+* ``root_orient`` (..., 3): axis-angle of the root (pelvis);
+* ``pose_body`` (..., 21, 3) (or (..., 63)): axis-angle of joints 1..21 relative to their parents,
+  in SMPL joint order (see :mod:`slahmr.body.skeleton`);
+* ``trans`` (..., 3): root translation, metres;
+* ``shape`` (..., S): per-person shape, backend-specific (SMPL-H: 16 betas; anny: phenotype).
+  ``shape`` broadcasts against the leading dimensions (e.g. (B, 1, S) against (B, T, 3)).
+
+Outputs are in the **SMPL model frame**: with zero root orientation the body stands along +y,
+faces +z, and its left is +x; the zero pose is SMPL's T-pose. As in SMPL, the root rotation acts
+about the shape-dependent rest position of the pelvis ``J0(shape)`` and ``trans`` is added
+afterwards, so the pelvis sits at ``J0(shape) + trans``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from .skeleton import NUM_BODY_JOINTS, SMPL_JOINTS, SMPL_PARENTS
+
+
+@dataclass
+class BodyOutput:
+    joints: Tensor  # (..., 22, 3) SMPL body joints
+    keypoints: Tensor | None = None  # (..., 17, 3) COCO-17, where a detector reports them
+    vertices: Tensor | None = None  # (..., V, 3), only on request
+
+
+class BodyModel(torch.nn.Module, ABC):
+    """A body model behind one interface. Subclasses register their data as buffers."""
+
+    name: str = "base"
+    num_shape: int
+    joint_names = SMPL_JOINTS
+    parents = SMPL_PARENTS
+
+    @abstractmethod
+    def mean_shape(self) -> Tensor:
+        """The backend's mean/neutral shape vector, (S,)."""
+
+    @abstractmethod
+    def shape_prior(self, shape: Tensor) -> Tensor:
+        """Negative log shape prior up to a constant (SMPL: ``sum(beta**2)``), (...)."""
+
+    @abstractmethod
+    def rest_joints(self, shape: Tensor) -> Tensor:
+        """Joints in the zero pose with zero translation, (..., 22, 3); ``[..., 0, :]`` is J0."""
+
+    @abstractmethod
+    def forward(
+        self,
+        root_orient: Tensor,
+        pose_body: Tensor,
+        trans: Tensor,
+        shape: Tensor,
+        *,
+        keypoints: bool = True,
+        vertices: bool = False,
+    ) -> BodyOutput:
+        """Full evaluation. ``keypoints``/``vertices`` select the optional outputs."""
+
+    def joints(self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, shape: Tensor) -> Tensor:
+        """The 22 joints without skinning (the fast path), (..., 22, 3)."""
+        return self.forward(root_orient, pose_body, trans, shape, keypoints=False).joints
+
+    def keypoints(
+        self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, shape: Tensor, layout: str = "coco17"
+    ) -> Tensor:
+        """Detector-style keypoints, (..., 17, 3) for ``coco17`` or (..., 25, 3) for ``openpose25``."""
+        kp = self.forward(root_orient, pose_body, trans, shape, keypoints=True).keypoints
+        if layout == "coco17":
+            return kp
+        if layout == "openpose25":
+            from .skeleton import COCO17_TO_OPENPOSE25
+
+            out = kp.new_zeros(kp.shape[:-2] + (25, 3))
+            out[..., list(COCO17_TO_OPENPOSE25), :] = kp
+            return out
+        raise ValueError(f"unknown keypoint layout {layout!r}")
+
+    @property
+    @abstractmethod
+    def faces(self) -> Tensor:
+        """Triangle indices (F, 3), long."""
+
+
+def as_pose21(pose_body: Tensor) -> Tensor:
+    """(..., 63) or (..., 21, 3) -> (..., 21, 3)."""
+    if pose_body.shape[-1] == 3 and pose_body.shape[-2] == NUM_BODY_JOINTS:
+        return pose_body
+    if pose_body.shape[-1] == 3 * NUM_BODY_JOINTS:
+        return pose_body.reshape(*pose_body.shape[:-1], NUM_BODY_JOINTS, 3)
+    raise ValueError(f"pose_body must be (..., 21, 3) or (..., 63), got {tuple(pose_body.shape)}")

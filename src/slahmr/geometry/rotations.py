@@ -1,0 +1,85 @@
+"""Rotation representations and conversions (batched, autograd-safe)."""
+
+from __future__ import annotations
+
+import roma
+import torch
+from torch import Tensor
+
+
+def rotvec_to_rotmat(rotvec: Tensor) -> Tensor:
+    """Axis-angle to rotation matrix (Rodrigues; first-order near zero).
+
+    Args:
+        rotvec (...x3 tensor): axis times angle, radians.
+    Returns:
+        (...x3x3 tensor) rotation matrices.
+    """
+    return roma.rotvec_to_rotmat(rotvec)
+
+
+def rotmat_to_rotvec(R: Tensor) -> Tensor:
+    """Rotation matrix to axis-angle with angle in [0, pi] (via a unit quaternion; stable near pi).
+
+    Args:
+        R (...x3x3 tensor): rotation matrices.
+    Returns:
+        (...x3 tensor) axis-angle.
+    """
+    return roma.rotmat_to_rotvec(R)
+
+
+def rotvec_to_quat(rotvec: Tensor) -> Tensor:
+    """Axis-angle (...x3) to unit quaternion XYZW (...x4)."""
+    return roma.rotvec_to_unitquat(rotvec)
+
+
+def quat_to_rotvec(q: Tensor) -> Tensor:
+    """Unit quaternion XYZW (...x4) to axis-angle (...x3)."""
+    return roma.unitquat_to_rotvec(q)
+
+
+def quat_to_rotmat(q: Tensor) -> Tensor:
+    """Quaternion XYZW (...x4, normalised here) to rotation matrix (...x3x3)."""
+    return roma.unitquat_to_rotmat(q / q.norm(dim=-1, keepdim=True))
+
+
+def rotmat_to_quat(R: Tensor) -> Tensor:
+    """Rotation matrix (...x3x3) to unit quaternion XYZW (...x4) with a non-negative w."""
+    q = roma.rotmat_to_unitquat(R)
+    return torch.where(q[..., 3:4] < 0, -q, q)
+
+
+def rot6d_to_rotmat(x: Tensor) -> Tensor:
+    """6D representation (first two columns, ...x6) to rotation matrix by Gram-Schmidt.
+
+    Args:
+        x (...x6 tensor): ``[a1, a2]`` with ``a1`` the first column, ``a2`` the second (unnormalised).
+    Returns:
+        (...x3x3 tensor) rotation matrices whose first column is ``a1/|a1|``.
+    """
+    a1, a2 = x[..., 0:3], x[..., 3:6]
+    b1 = a1 / a1.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    a2 = a2 - (b1 * a2).sum(-1, keepdim=True) * b1
+    b2 = a2 / a2.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    b3 = torch.cross(b1, b2, dim=-1)
+    return torch.stack([b1, b2, b3], dim=-1)
+
+
+def rotmat_to_rot6d(R: Tensor) -> Tensor:
+    """Rotation matrix (...x3x3) to the 6D representation (...x6): its first two columns."""
+    return torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)
+
+
+def skew(v: Tensor) -> Tensor:
+    """Cross-product matrix: ``skew(v) @ x == v x x``. (...x3) -> (...x3x3)."""
+    z = torch.zeros_like(v[..., 0])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return torch.stack(
+        [torch.stack([z, -w, y], -1), torch.stack([w, z, -x], -1), torch.stack([-y, x, z], -1)], dim=-2
+    )
+
+
+def angle_between(R1: Tensor, R2: Tensor) -> Tensor:
+    """Geodesic angle (radians, ...) between rotation matrices (...x3x3), gradient-safe at 0."""
+    return roma.rotmat_geodesic_distance(R1, R2)

@@ -50,7 +50,7 @@ class Field:
     """
 
     name: str
-    dtype: str  # float32 | float64 | int32 | int64 | uint8 | bool | str
+    dtype: str  # float32 | float64 | int8 | int32 | int64 | uint8 | bool | str
     shape: tuple[Dim, ...]
     doc: str
     unit: str = ""
@@ -157,11 +157,98 @@ FRAMES = register(
 )
 
 
+TRACKS = register(
+    Schema(
+        step="tracks",
+        version=1,
+        doc="People tracks of one sequence with the tracker's camera-frame body parameters (SMPL "
+        "convention), on the frame grid of frames.h5. Missing frames inside a track are interpolated "
+        "(SO(3) slerp for rotations, linear otherwise) and flagged in `interpolated`.",
+        dims={"B": "selected tracks", "T": "frames of the sequence (frames.h5 N)"},
+        fields=(
+            Field("track_ids", "str", ("B",), "the tracker's id of each track (e.g. '001')"),
+            Field(
+                "vis",
+                "int8",
+                ("B", "T"),
+                "ternary visibility: -1 outside the track's interval, 0 inside but not detected (occluded), 1 detected",
+            ),
+            Field("boxes", "float32", ("B", "T", 4), "detection box x0, y0, x1, y1 (interpolated inside the interval, 0 outside)", unit="px"),
+            Field("root_orient", "float32", ("B", "T", 3), "root orientation, axis-angle", unit="rad", frame="camera (OpenCV axes)"),
+            Field("pose_body", "float32", ("B", "T", 21, 3), "body joint rotations 1..21 (SMPL order), axis-angle", unit="rad"),
+            Field("betas", "float32", ("B", "T", 10), "the tracker's SMPL shape coefficients (informational; fits start from the mean shape)"),
+            Field("cam_trans", "float32", ("B", "T", 3), "root translation (SMPL `transl`: pelvis at J0 + trans)", unit="m", frame="camera (OpenCV axes)"),
+            Field("interpolated", "bool", ("B", "T"), "parameters filled by interpolation (inside the interval, not detected)"),
+            Field("shot", "int32", ("T",), "shot index of each frame (0 when the source has no shots)"),
+            Field("conf", "float32", ("B", "T"), "detection confidence (0 where not detected)", optional=True),
+        ),
+        attrs=(
+            Attr("source_format", "str", "phalp_pkl | 4dhumans_pkl | track_preds_json | posetrack | ground_truth | synth"),
+            Attr("source", "str", "path of the imported file or folder"),
+            Attr("focal", "float", "focal length the camera-frame translations assume (official: 0.5 (W + H))", unit="px"),
+            Attr("width", "int", "frame width the boxes refer to", unit="px"),
+            Attr("height", "int", "frame height the boxes refer to", unit="px"),
+            Attr("selection", "json", "track selection: rule, thresholds, ids kept and dropped (with reasons)"),
+            Attr("warnings", "json", "counted import warnings (e.g. skipped frames), list of strings"),
+        ),
+    )
+)
+
+KEYPOINTS = register(
+    Schema(
+        step="keypoints",
+        version=1,
+        doc="COCO-17 2D keypoints per track and frame, in the track order of tracks.h5. A confidence "
+        "below `conf_threshold` is stored as 0 (the point is ignored downstream); missing points are (0, 0, 0).",
+        dims={"B": "tracks (same order as tracks.h5)", "T": "frames of the sequence"},
+        fields=(
+            Field("track_ids", "str", ("B",), "track ids, identical to tracks.h5 `track_ids`"),
+            Field("keypoints", "float32", ("B", "T", 17, 3), "x, y (pixels of the extracted frames) and confidence in [0, 1]", unit="px"),
+        ),
+        attrs=(
+            Attr("source_format", "str", "vitpose_pkl | track_preds_json | openpose_json | posetrack | rtmlib | synth"),
+            Attr("source", "str", "path of the imported file(s), or the detector model"),
+            Attr("conf_threshold", "float", "confidences below this were set to 0"),
+            Attr("warnings", "json", "counted import warnings, list of strings"),
+        ),
+    )
+)
+
+CAMERAS = register(
+    Schema(
+        step="cameras",
+        version=1,
+        doc="Per-frame cameras of one chunk, world-to-camera in OpenCV axes. The world is the first "
+        "registered camera's frame; translations are in SfM units unless `units` is 'm' (the scale α "
+        "is solved by the fits: x_c = R x_w + α t).",
+        dims={"T": "frames of the chunk"},
+        fields=(
+            Field("frame_index", "int64", ("T",), "index of each frame into frames.h5"),
+            Field("R_w2c", "float64", ("T", 3, 3), "world-to-camera rotation", frame="world -> camera (OpenCV)"),
+            Field("t_w2c", "float64", ("T", 3), "world-to-camera translation", unit="sfm|m", frame="world -> camera (OpenCV)"),
+            Field("intrins", "float64", ("T", 4), "fx, fy, cx, cy of the extracted frames", unit="px"),
+            Field("status", "int8", ("T",), "per-frame status, see the `status_names` attribute"),
+        ),
+        attrs=(
+            Attr("method", "str", "sfm_global | sfm_incremental | rotation_only | static | droid | ground_truth"),
+            Attr("units", "str", "'sfm' (arbitrary scale) or 'm' (metric, e.g. ground truth)"),
+            Attr("opt_scale", "bool", "whether the fits should optimise the scale α (false for static, rotation-only or metric cameras)"),
+            Attr("status_names", "json", "status code -> name: registered, interpolated, rotation_only, static, low_confidence"),
+            Attr("diagnostics", "json", "models, registered fraction, reprojection error, rotation-only pair share, checks fired, timings"),
+            Attr("width", "int", "frame width", unit="px"),
+            Attr("height", "int", "frame height", unit="px"),
+        ),
+    )
+)
+
+CAMERA_STATUS = {0: "registered", 1: "interpolated", 2: "rotation_only", 3: "static", 4: "low_confidence"}
+
+
 # --------------------------------------------------------------------------------------------
 # Mechanism
 # --------------------------------------------------------------------------------------------
 
-_KIND = {"float32": "f", "float64": "f", "int32": "iu", "int64": "iu", "uint8": "u", "bool": "b", "str": "OUS"}
+_KIND = {"float32": "f", "float64": "f", "int8": "iu", "int32": "iu", "int64": "iu", "uint8": "u", "bool": "b", "str": "OUS"}
 
 
 @dataclass

@@ -13,3 +13,34 @@ def test_tables_are_consistent():
         assert a == b == "nose" or a.replace("left", "right") == b or a.replace("right", "left") == b
     assert [sk.SMPL_JOINTS[i] for i in sk.EVAL14_FROM_SMPL22] == [n.replace("head", "head") for n in sk.EVAL14_NAMES]
     assert sk.SMPL_JOINTS[sk.CONTACT_JOINTS[-1]] == "right_wrist"
+
+
+def test_forward_kinematics_against_a_per_joint_loop():
+    import torch
+
+    from slahmr.body.kinematics import forward_kinematics, tree_levels
+    from slahmr.geometry import rotvec_to_rotmat
+
+    parents = sk.SMPL_PARENTS
+    assert len(tree_levels(parents)) == 8
+    g = torch.Generator().manual_seed(0)
+    R = rotvec_to_rotmat(0.5 * torch.randn(4, 3, 22, 3, generator=g, dtype=torch.float64))
+    rest = torch.randn(4, 1, 22, 3, generator=g, dtype=torch.float64)
+    G, P = forward_kinematics(R, rest, parents)
+    for b in range(4):
+        for t in range(3):
+            Gr, Pr = [None] * 22, [None] * 22
+            for j, p in enumerate(parents):
+                if p < 0:
+                    Gr[j], Pr[j] = R[b, t, j], rest[b, 0, j]
+                else:
+                    Gr[j] = Gr[p] @ R[b, t, j]
+                    Pr[j] = Pr[p] + Gr[p] @ (rest[b, 0, j] - rest[b, 0, p])
+            assert torch.allclose(torch.stack(Pr), P[b, t], atol=1e-12)
+            assert torch.allclose(torch.stack(Gr), G[b, t], atol=1e-12)
+    # identity rotations reproduce the rest pose; gradients flow to rotations and rest joints
+    I = torch.eye(3, dtype=torch.float64).expand(22, 3, 3)
+    assert torch.allclose(forward_kinematics(I, rest[0, 0], parents)[1], rest[0, 0])
+    r = rest.clone().requires_grad_()
+    forward_kinematics(R, r, parents)[1].sum().backward()
+    assert torch.isfinite(r.grad).all()

@@ -26,6 +26,7 @@ wildcard_constraints:
 
 
 include: "workflow/rules/frames.smk"
+include: "workflow/rules/cameras.smk"
 
 
 rule all:

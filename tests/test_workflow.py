@@ -1,5 +1,6 @@
 """The Snakemake workflow on a small video dataset: dry run, lint, run until frames, reruns."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -83,7 +84,8 @@ def test_dry_run_then_frames_then_param_change_reruns(tmp_path):
         assert (tmp_path / "work" / "benchmarks" / "clips" / seq / "frames.tsv").is_file()
     # nothing to do on a second run
     again = _smk(cfg, "-n", "--until", "frames")
-    assert "Nothing to be done" in again.stdout + again.stderr
+    out = again.stdout + again.stderr
+    assert "Nothing to be done" in out or re.search(r"total\s+0\b", out), out  # later steps are not built
     # a changed frames parameter reruns exactly the frames jobs
     cfg2 = _config(tmp_path, fps=10)
     changed = _smk(cfg2, "-n", "--until", "frames")

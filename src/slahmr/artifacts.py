@@ -234,7 +234,13 @@ CAMERAS = register(
             Attr("units", "str", "'sfm' (arbitrary scale) or 'm' (metric, e.g. ground truth)"),
             Attr("opt_scale", "bool", "whether the fits should optimise the scale α (false for static, rotation-only or metric cameras)"),
             Attr("status_names", "json", "status code -> name: registered, interpolated, rotation_only, static, low_confidence"),
-            Attr("diagnostics", "json", "models, registered fraction, reprojection error, rotation-only pair share, checks fired, timings"),
+            Attr(
+                "diagnostics",
+                "json",
+                "method, confidence (high/low), checks_fired (list), models (keyframes per model), registered_fraction, "
+                "reproj_px, rot_only_pair_share, parallax_px, rotation_range_deg, mappers_run, chosen_mapper, per-mapper "
+                "check values, intrinsics_source (fixed/estimated/default), stride, keyframes, timings_s, seed (docs/cameras.md)",
+            ),
             Attr("width", "int", "frame width", unit="px"),
             Attr("height", "int", "frame height", unit="px"),
         ),

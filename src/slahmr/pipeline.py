@@ -83,15 +83,37 @@ class Plan:
     def frame_source(self, dataset: str, seq: str) -> str:
         return str(self.sequence(dataset, seq).frames)
 
-    def params(self, step: str, dataset: str, seq: str | None = None) -> dict:
+    def params(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> dict:
         """Resolved parameters of ``step`` for a dataset (and sequence-specific facts it implies)."""
         p = dataset_step_params(self.config, step, dataset)
         if step == "frames" and seq is not None:
             s = self.sequence(dataset, seq)
             if s.fps is not None:
                 p["image_fps"] = float(s.fps)
+        if step == "cameras" and seq is not None:
+            p["source"] = self.camera_source(dataset, seq, chunk or "all", p)
         return p
 
-    def params_json(self, step: str, dataset: str, seq: str | None = None) -> str:
+    def camera_source(self, dataset: str, seq: str, chunk: str, p: dict) -> str | None:
+        """The camera file of a ``droid``/``gt`` cameras step, placeholders filled.
+
+        ``steps.cameras.source`` may contain ``{dataset}``, ``{seq}`` and ``{chunk}``; when it is
+        null, the adapter's ``Sequence.extra["cameras_droid"]`` / ``["cameras_gt"]`` is used (same
+        placeholders). None for ``sfm`` and ``static``.
+        """
+        if p["method"] not in ("droid", "gt"):
+            return None
+        src = p.get("source") or self.sequence(dataset, seq).extra.get(f"cameras_{p['method']}")
+        if src is None:
+            raise ConfigError(
+                f"dataset {dataset!r}: steps.cameras.method={p['method']!r} needs steps.cameras.source "
+                f"(or an adapter that provides cameras_{p['method']}) for sequence {seq!r}"
+            )
+        try:
+            return str(src).format(dataset=dataset, seq=seq, chunk=chunk)
+        except (KeyError, IndexError) as e:
+            raise ConfigError(f"steps.cameras.source {src!r}: unknown placeholder {e}; use {{dataset}}, {{seq}}, {{chunk}}") from None
+
+    def params_json(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> str:
         """Canonical JSON of :meth:`params`; a Snakemake param, so a change reruns the step."""
-        return canonical_json(self.params(step, dataset, seq))
+        return canonical_json(self.params(step, dataset, seq, chunk))

@@ -1,0 +1,154 @@
+"""Speed and accuracy of the cameras step on rendered sequences with known cameras.
+
+Renders sequences of the synthetic scene (slahmr.synth) along several trajectories — some with
+moving textured billboards standing in for people, their boxes given as tracks so that SfM masks
+them — runs ``slahmr.cameras.estimate_cameras`` on each and prints one line per sequence:
+
+    seq=walk frames=100 expect=sfm method=sfm_global ok=1 ate_pct=0.05 ate_mm=2.6 rot_deg=0.03 sec_per_frame=0.21 checks=...
+
+``ate_pct``: ATE after Sim(3) alignment as % of the path length (targets: ≤ 1 % on sequences with
+translation); ``rot_deg``: mean rotation error after the best global rotation (target ≤ 0.5°);
+``sec_per_frame``: wall time of the step per input frame (target ≤ 0.4 s on 2 cores); ``ok``: the
+method class matches the expectation (sfm / rotation_only / static / low confidence; a near-static
+camera may come out static or rotation-only: both hold the translation at zero). TUM replays need
+``../shared`` (or ``SLAHMR_SHARED``) and are skipped without it.
+
+    python bench/cameras.py                      # all sequences, 100 frames each
+    python bench/cameras.py --only walk,pan      # a subset
+    python bench/cameras.py --frames 60 --repeat 2   # shorter; rerun to check determinism
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from slahmr import artifacts  # noqa: E402
+from slahmr.cameras import estimate_cameras  # noqa: E402
+from slahmr.cameras.metrics import trajectory_errors  # noqa: E402
+from slahmr.frames import extract_frames  # noqa: E402
+from slahmr.synth.scene import make_scene  # noqa: E402
+from slahmr.synth.sequence import make_standins, render_sequence, standin_boxes, tracks_data  # noqa: E402
+from slahmr.synth.trajectories import make_trajectory  # noqa: E402
+
+SHARED = Path(os.environ.get("SLAHMR_SHARED", REPO.parent / "shared"))  # ../shared beside the checkout
+TUM = SHARED / "cameras" / "tum-rgbd"
+W, H = 640, 480
+F = 320.0 / np.tan(np.radians(65.0 / 2))  # 65° horizontal field of view
+K = np.array([F, F, W / 2, H / 2])
+
+PEOPLE = {  # stand-ins: (start xy, velocity xy) in m, m/s
+    "walk": [((0.6, -1.2), (0.0, 1.0)), ((-1.6, 1.0), (0.8, 0.1)), ((2.2, 3.0), (-0.7, -0.3))],
+    "follow": [((-0.6, -3.2), (0.1, 0.8)), ((1.5, 0.0), (-0.6, 0.2))],
+    "orbit": [((1.5, 4.0), (-0.6, 0.4)), ((-2.0, 3.0), (0.8, 0.3))],
+}
+
+# name: trajectory, options, people key, texture, expected class, intrinsics known
+SEQUENCES = {
+    "walk": ("walk", {}, None, "rich", "sfm", True),
+    "walk_people": ("walk", {}, "walk", "rich", "sfm", True),
+    "walk_estK": ("walk", {}, None, "rich", "sfm", False),
+    "follow_people": ("follow", {}, "follow", "rich", "sfm", True),
+    "orbit": ("orbit", {}, None, "rich", "sfm", True),
+    "orbit_people": ("orbit", {}, "orbit", "rich", "sfm", True),
+    "handheld_pan": ("handheld_pan", {}, None, "rich", "sfm", True),
+    "pan": ("pan", {}, None, "rich", "rotation_only", True),
+    "near_static": ("near_static", {}, None, "rich", "static|rotation_only", True),
+    "static": ("static", {}, None, "rich", "static", True),
+    "tum_fr1_xyz": ("tum", {"path": TUM / "freiburg1_xyz-groundtruth.txt", "start_s": 2.0}, None, "rich", "sfm", True),
+    "tum_fr2_desk": ("tum", {"path": TUM / "fr2_desk_groundtruth.txt", "start_s": 3.0}, None, "rich", "sfm", True),
+    "low_texture": ("walk", {}, None, "low", "low_confidence", True),
+}
+
+
+def render(name: str, n: int, root: Path) -> tuple[Path, Path | None, np.ndarray, np.ndarray]:
+    traj, opts, people, texture, _, _ = SEQUENCES[name]
+    R, t = make_trajectory(traj, n, 30.0, seed=0, **opts)
+    d = root / name
+    if d.exists():
+        shutil.rmtree(d)
+    standins = make_standins(np.random.default_rng(7), PEOPLE[people]) if people else []
+    render_sequence(make_scene(0, texture), K, R, t, W, H, d / "images", standins=standins, seed=1)
+    frames = extract_frames(d / "images", d / "frames.h5", d / "frames", {"image_fps": 30.0})
+    tracks = None
+    if standins:
+        boxes, vis = standin_boxes(standins, K, R, t, 30.0, W, H)
+        data, attrs = tracks_data(boxes, vis, W, H, F)
+        tracks = artifacts.write(d / "tracks.h5", "tracks", data, attrs)
+    return frames.path, tracks, R, t
+
+
+def classify(art) -> str:
+    conf = art.attrs["diagnostics"].get("confidence", "high")
+    m = art.attrs["method"]
+    if conf == "low":
+        return "low_confidence"
+    return "sfm" if m.startswith("sfm") else m
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", help="comma-separated sequence names")
+    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--out", default="/tmp/slahmr-bench-cameras")
+    ap.add_argument("--params", default="{}", help="steps.cameras overrides (JSON)")
+    ap.add_argument("--repeat", type=int, default=1, help="run the step this many times per sequence (determinism)")
+    ap.add_argument("-v", action="store_true")
+    args = ap.parse_args(argv)
+    import json
+
+    logging.basicConfig(level=logging.INFO if args.v else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    names = args.only.split(",") if args.only else list(SEQUENCES)
+    root = Path(args.out)
+    root.mkdir(parents=True, exist_ok=True)
+    overrides = json.loads(args.params)
+    for name in names:
+        traj, opts, people, texture, expect, known = SEQUENCES[name]
+        if traj == "tum" and not Path(opts["path"]).is_file():
+            print(f"seq={name} skipped=1 reason=no_shared_tum_file")
+            continue
+        frames_h5, tracks_h5, R_gt, t_gt = render(name, args.frames, root)
+        p = dict(overrides)
+        if known:
+            p["intrins"] = K.tolist()
+        digests = []
+        for rep in range(args.repeat):
+            t0 = time.perf_counter()
+            art = estimate_cameras(frames_h5, root / name / "cameras.h5", tracks_h5, "all", p)
+            sec = time.perf_counter() - t0
+            digests.append(np.concatenate([art["R_w2c"].ravel(), art["t_w2c"].ravel()]).tobytes())
+        e = trajectory_errors(art["R_w2c"], art["t_w2c"], R_gt, t_gt)
+        d = art.attrs["diagnostics"]
+        got = classify(art)
+        st = art["status"]
+        counts = "/".join(f"{artifacts.CAMERA_STATUS[int(c)]}:{int(k)}" for c, k in zip(*np.unique(st, return_counts=True)))
+        extra = ""
+        if not known:
+            extra = f" focal_px={d.get('estimated_focal_px', d.get('calibrated_focal_px'))} true_focal_px={F:.1f}"
+        if args.repeat > 1:
+            extra += f" identical_reruns={int(len(set(digests)) == 1)}"
+        print(
+            f"seq={name} frames={args.frames} expect={expect} method={art.attrs['method']} ok={int(got in expect.split('|'))} "
+            f"ate_pct={e['ate_pct']:.3f} ate_mm={1000 * e['ate_m']:.1f} path_m={e['path_m']:.2f} rot_deg={e['rot_deg']:.3f} "
+            f"rot_max_deg={e['rot_max_deg']:.3f} sec_per_frame={sec / args.frames:.3f} sec={sec:.1f} "
+            f"keyframes={d.get('keyframes')} mappers={','.join(d.get('mappers_run', [])) or '-'} "
+            f"rot_share={d.get('rot_only_pair_share', float('nan')):.2f} parallax_px={d.get('parallax_px', float('nan')):.2f} "
+            f"flow_px={d.get('raw_flow_px', float('nan')):.2f} rot_range_deg={d.get('rotation_range_deg', float('nan')):.2f} "
+            f"status={counts} checks={','.join(d.get('checks_fired', [])) or 'none'}{extra}",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,7 +8,9 @@ them — runs ``slahmr.cameras.estimate_cameras`` on each and prints one line pe
 
 ``ate_pct``: ATE after Sim(3) alignment as % of the path length (targets: ≤ 1 % on sequences with
 translation); ``rot_deg``: mean rotation error after the best global rotation (target ≤ 0.5°);
-``sec_per_frame``: wall time of the step per input frame (target ≤ 0.4 s on 2 cores); ``ok``: the
+``sec_per_frame``: wall time of the step per input frame (target ≤ 0.4 s on 2 cores);
+``cpu_per_frame``: CPU time of the process per frame (COLMAP runs in one thread, so on an idle
+machine the two agree; on a shared machine wall time grows with the load, CPU time does not); ``ok``: the
 method class matches the expectation (sfm / rotation_only / static / low confidence; a near-static
 camera may come out static or rotation-only: both hold the translation at zero). TUM replays need
 ``../shared`` (or ``SLAHMR_SHARED``) and are skipped without it.
@@ -71,10 +73,12 @@ SEQUENCES = {
 }
 
 
-def render(name: str, n: int, root: Path) -> tuple[Path, Path | None, np.ndarray, np.ndarray]:
+def render(name: str, n: int, root: Path, reuse: bool = False) -> tuple[Path, Path | None, np.ndarray, np.ndarray]:
     traj, opts, people, texture, _, _ = SEQUENCES[name]
     R, t = make_trajectory(traj, n, 30.0, seed=0, **opts)
     d = root / name
+    if reuse and (d / "frames.h5").is_file() and artifacts.read(d / "frames.h5", "frames").dims["N"] == n:
+        return d / "frames.h5", (d / "tracks.h5" if people else None), R, t
     if d.exists():
         shutil.rmtree(d)
     standins = make_standins(np.random.default_rng(7), PEOPLE[people]) if people else []
@@ -103,6 +107,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="/tmp/slahmr-bench-cameras")
     ap.add_argument("--params", default="{}", help="steps.cameras overrides (JSON)")
     ap.add_argument("--repeat", type=int, default=1, help="run the step this many times per sequence (determinism)")
+    ap.add_argument("--reuse", action="store_true", help="reuse rendered sequences already in --out")
     ap.add_argument("-v", action="store_true")
     args = ap.parse_args(argv)
     import json
@@ -117,15 +122,15 @@ def main(argv=None) -> int:
         if traj == "tum" and not Path(opts["path"]).is_file():
             print(f"seq={name} skipped=1 reason=no_shared_tum_file")
             continue
-        frames_h5, tracks_h5, R_gt, t_gt = render(name, args.frames, root)
+        frames_h5, tracks_h5, R_gt, t_gt = render(name, args.frames, root, args.reuse)
         p = dict(overrides)
         if known:
             p["intrins"] = K.tolist()
         digests = []
         for rep in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             art = estimate_cameras(frames_h5, root / name / "cameras.h5", tracks_h5, "all", p)
-            sec = time.perf_counter() - t0
+            sec, cpu = time.perf_counter() - t0, time.process_time() - c0
             digests.append(np.concatenate([art["R_w2c"].ravel(), art["t_w2c"].ravel()]).tobytes())
         e = trajectory_errors(art["R_w2c"], art["t_w2c"], R_gt, t_gt)
         d = art.attrs["diagnostics"]
@@ -140,7 +145,7 @@ def main(argv=None) -> int:
         print(
             f"seq={name} frames={args.frames} expect={expect} method={art.attrs['method']} ok={int(got in expect.split('|'))} "
             f"ate_pct={e['ate_pct']:.3f} ate_mm={1000 * e['ate_m']:.1f} path_m={e['path_m']:.2f} rot_deg={e['rot_deg']:.3f} "
-            f"rot_max_deg={e['rot_max_deg']:.3f} sec_per_frame={sec / args.frames:.3f} sec={sec:.1f} "
+            f"rot_max_deg={e['rot_max_deg']:.3f} sec_per_frame={sec / args.frames:.3f} sec={sec:.1f} cpu_per_frame={cpu / args.frames:.3f} "
             f"keyframes={d.get('keyframes')} mappers={','.join(d.get('mappers_run', [])) or '-'} "
             f"rot_share={d.get('rot_only_pair_share', float('nan')):.2f} parallax_px={d.get('parallax_px', float('nan')):.2f} "
             f"flow_px={d.get('raw_flow_px', float('nan')):.2f} rot_range_deg={d.get('rotation_range_deg', float('nan')):.2f} "

@@ -200,7 +200,7 @@ def test_tum_replay_of_the_shared_recordings():
     assert 0.3 < path_length(R, t) < 3.0
     C = centers_of(R, t)
     assert 1.0 < C[:, 2].min() and C[:, 2].max() < 2.0  # a handheld camera at desk height
-    with pytest.raises(InputError, match="gap"):  # fr2_desk has a 12 s mocap dropout
+    with pytest.raises(InputError, match="gap"):  # fr2_desk: 2 s gaps at 25.4 and 27.3 s, a 12 s dropout at 31.7 s
         tum_trajectory(root / "fr2_desk_groundtruth.txt", 300, start_s=25.0)
 
 

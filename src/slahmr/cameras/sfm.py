@@ -55,7 +55,11 @@ def _pycolmap():
 
 @contextlib.contextmanager
 def colmap_logging(verbose: bool = False, log_file: Path | None = None):
-    """Silence glog (errors only) unless ``verbose``; with ``log_file``, send INFO there instead."""
+    """Silence glog unless ``verbose``; with ``log_file``, send everything there instead.
+
+    COLMAP logs expected outcomes ("Failed to create any sparse model") as errors; the step reports
+    them through its checks, so by default only fatal messages get through.
+    """
     pc = _pycolmap()
     L = pc.logging
     old = (L.minloglevel, L.stderrthreshold, L.logtostderr, L.alsologtostderr)
@@ -64,12 +68,14 @@ def colmap_logging(verbose: bool = False, log_file: Path | None = None):
             L.minloglevel, L.stderrthreshold, L.logtostderr = 0, 0, True
         elif log_file is not None:
             L.logtostderr, L.alsologtostderr = False, False
-            L.minloglevel, L.stderrthreshold = 0, 2
+            L.minloglevel, L.stderrthreshold = 0, 3
             L.set_log_destination(L.INFO, str(log_file) + ".")
         else:
-            L.minloglevel, L.stderrthreshold, L.logtostderr = 2, 2, False
+            L.minloglevel, L.stderrthreshold, L.logtostderr = 3, 3, False
         yield
     finally:
+        if log_file is not None and not verbose:
+            L.set_log_destination(L.INFO, "")  # glog: an empty name stops file logging
         L.minloglevel, L.stderrthreshold, L.logtostderr, L.alsologtostderr = old
 
 

@@ -239,7 +239,9 @@ def solve_sfm(
                 K_sfm = model.intrins()
                 diag["estimated_focal_px"] = float(K_sfm[0] / s)
             R, t, status = fill_frames(n_frames, key_frames, model, track.R, track.solved)
-            low = any(f in HARD_CHECKS for f in best[4]) or "mappers_disagree" in diag["checks_fired"]
+            # the second mapper ran because the first looked suspicious: when they disagree, only a
+            # winner that passed all its checks is trusted
+            low = any(f in HARD_CHECKS for f in best[4]) or ("mappers_disagree" in diag["checks_fired"] and bool(best[4]))
             scale = model.ref_depth if np.isfinite(model.ref_depth) and model.ref_depth > 0 else 1.0
             diag["scale_reference"] = "median depth of the points seen by the first registered keyframe = 1" if scale != 1.0 else "sfm"
             out = result(R, t, status, f"sfm_{mapper}", K_sfm, units_scale=scale)

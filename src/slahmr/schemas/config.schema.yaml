@@ -155,7 +155,7 @@ $defs:
         additionalProperties: false
         properties:
           max_num_features: {type: integer, minimum: 64, default: 1024, description: SIFT features per image}
-          first_octave: {type: integer, minimum: -1, maximum: 2, default: 0, description: "SIFT first octave (-1 upsamples the image: 3x slower extraction)"}
+          first_octave: {type: integer, minimum: -1, maximum: 2, default: -1, description: "SIFT first octave; -1 (COLMAP's default) also detects on the 2x upsampled image: about 1.5x slower overall, measured 0.57 % instead of 0.93 % ATE on the handheld pan"}
           peak_threshold: {type: number, exclusiveMinimum: 0, default: 0.0066666666666666671}
       matching:
         type: object

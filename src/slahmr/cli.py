@@ -19,6 +19,7 @@ from . import SlahmrError, __version__
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
 }

@@ -29,6 +29,7 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+      evaluate: {$ref: "#/$defs/evaluate"}
 
 $defs:
   dataset:
@@ -100,3 +101,42 @@ $defs:
         minimum: 50
         maximum: 100
         default: 95
+
+  evaluate:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: metrics against ground truth (docs/evaluation.md)
+    properties:
+      min_iou:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.3
+        description: association of predicted tracks to ground-truth people; a lower box IoU is no match
+      min_conf:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+        description: association boxes use keypoints with a confidence above this (never the (0, 0) placeholders)
+      min_points:
+        type: integer
+        minimum: 2
+        default: 2
+        description: a skeleton with fewer confident keypoints has no box that frame
+      n_align:
+        type: integer
+        minimum: 1
+        default: 2
+        description: W-MPJPE fits its similarity on this many first evaluated frames (official 2)
+      joints:
+        enum: [auto, smpl22-eval14, h36m14]
+        default: auto
+        description: >
+          evaluation joints; auto = h36m14 (the official H36M-regressor protocol) when the body model is
+          SMPL/SMPL-H and h36m_regressor is set, otherwise smpl22-eval14 (14 of the 22 SMPL joints)
+      h36m_regressor:
+        type: [string, "null"]
+        default: null
+        description: path of J_regressor_h36m.npy (17 x 6890), for the h36m14 protocol

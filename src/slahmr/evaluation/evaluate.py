@@ -1,0 +1,371 @@
+"""Evaluate every phase of one chunk against its ground truth: rows for the tables plus the raw
+per-frame data for plots, stored as the ``evaluate`` artifact.
+
+The inputs are plain arrays in small dataclasses (:class:`PhasePrediction`, :class:`GroundTruth`)
+so the wiring to the stage artifacts stays thin::
+
+    ev = evaluate_chunk({"stage 1": PhasePrediction(...), ...}, gt, pred_keypoints,
+                        dataset="demo", seq="s0", chunk="all", fps=30.0)
+    ev.save(work / "demo/s0/all/evaluate.h5")
+    write_report([ChunkEvaluation.load(p) for p in paths], results_dir)
+
+Association (which predicted track is which person, per frame) uses the tracks' 2D keypoints,
+so it is done once per chunk and shared by all phases.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import InputError, artifacts
+from .association import associate_keypoints
+from .cameras import camera_centres, camera_metrics
+from .joints import PROTOCOLS
+from .metrics import EVAL14_HIPS, apply_sim, flatten_matched, joint_metrics
+
+log = logging.getLogger(__name__)
+
+# The paper's ablation rows (Table 1), in order. Phase names are data: any strings work.
+PAPER_PHASES: tuple[str, ...] = (
+    "PHALP+",
+    "PHALP+ w/ SfM",
+    "stage 1",
+    "stage 2 (w/o last stage)",
+    "stage 3 (full system)",
+)
+
+
+@dataclass(frozen=True)
+class EvalParams:
+    """Evaluation settings (``steps.evaluate`` in the config)."""
+
+    min_iou: float = 0.3  # association: minimum box IoU of a match
+    min_conf: float = 0.0  # association: keypoints count if their confidence is above this
+    min_points: int = 2  # association: fewer confident keypoints give no box
+    n_align: int = 2  # W-MPJPE: frames the similarity is fitted on
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None) -> EvalParams:
+        d = dict(d or {})
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+
+@dataclass(frozen=True)
+class PhasePrediction:
+    """One phase's result on one chunk, in the prediction's world (first camera, OpenCV axes,
+    SfM units × α ≈ metres).
+
+    Attributes:
+        joints (BxTxJx3): evaluation joints (the chunk's protocol, e.g. 14) per track and frame.
+        track_mask (BxT): bool, the track has a prediction at that frame.
+        cam_R (Tx3x3), cam_t (Tx3): world-to-camera cameras, ``cam_t`` already × α; None for
+            phases without estimated cameras (e.g. "PHALP+", identity cameras).
+        alpha: the scale included in ``cam_t`` (1 where the phase does not solve it).
+        fallbacks: names of fallbacks the phase or its inputs used (counted in the tables).
+        failed: why the phase has no result ("" if it has one); its metrics are NaN.
+    """
+
+    joints: np.ndarray | None
+    track_mask: np.ndarray | None
+    cam_R: np.ndarray | None = None
+    cam_t: np.ndarray | None = None
+    alpha: float = 1.0
+    fallbacks: tuple[str, ...] = ()
+    failed: str = ""
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Ground truth of one chunk, in its own world frame (metres).
+
+    Attributes:
+        joints (GxTxJx3): evaluation joints of each person (same protocol as the predictions).
+        valid (GxT): bool, the person's ground truth is valid that frame.
+        keypoints (GxTxKx3): 2D keypoints x, y, confidence in pixels of the extracted frames, for
+            the association (any layout; missing points (0, 0, 0)).
+        cam_R (Tx3x3), cam_t (Tx3): ground-truth world-to-camera cameras (metres) or None.
+        cam_valid (T,): frames with a valid ground-truth camera (default all, when cameras exist).
+        person_ids: a name per person (default "0", "1", ...).
+        up (3,): the ground-truth world's up direction (for top-down plots).
+    """
+
+    joints: np.ndarray
+    valid: np.ndarray
+    keypoints: np.ndarray
+    cam_R: np.ndarray | None = None
+    cam_t: np.ndarray | None = None
+    cam_valid: np.ndarray | None = None
+    person_ids: tuple[str, ...] = ()
+    up: tuple[float, float, float] = (0.0, -1.0, 0.0)
+
+
+def _check(name: str, arr: Any, shape: tuple[int | None, ...], where: str) -> np.ndarray:
+    a = np.asarray(arr)
+    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise InputError(f"{where}: {name} must have shape {want}, got {a.shape}")
+    return a
+
+
+def _root(joints: np.ndarray) -> np.ndarray:
+    """Plot root per skeleton: the mid-hip of 14-joint sets, else the joint centroid. (...xJx3) -> (...x3)."""
+    if joints.shape[-2] == 14:
+        return joints[..., list(EVAL14_HIPS), :].mean(-2)
+    return joints.mean(-2)
+
+
+@dataclass
+class ChunkEvaluation:
+    """Everything ``slahmr evaluate`` keeps about one chunk (the ``evaluate`` artifact).
+
+    Per-phase arrays are stacked in ``phases`` order; "ground-truth world" means after each
+    phase's WA-MPJPE similarity (the one fitted on all evaluated joints of the chunk).
+
+    Attributes:
+        rows: one table row per phase (see :data:`slahmr.evaluation.tables.COLUMNS`).
+        match (BxT), match_iou (BxT): the association (-1: unmatched).
+        gt_root (GxTx3), gt_valid (GxT): ground-truth plot roots (mid-hip), metres.
+        pred_root (PxBxTx3): predicted plot roots in the ground-truth world (NaN where missing).
+        pred_mask (PxBxT): the phase's track mask.
+        error_w, error_wa, error_pa (PxBxT): per-frame mean joint errors (mm), NaN where not evaluated.
+        cam_centres_gt (Tx3) | None: ground-truth camera centres.
+        cam_centres_pred (PxTx3) | None: predicted camera centres in the ground-truth world (NaN for
+            phases without cameras).
+    """
+
+    dataset: str
+    seq: str
+    chunk: str
+    fps: float
+    protocol: str
+    phases: list[str]
+    rows: list[dict[str, Any]]
+    match: np.ndarray
+    match_iou: np.ndarray
+    gt_root: np.ndarray
+    gt_valid: np.ndarray
+    pred_root: np.ndarray
+    pred_mask: np.ndarray
+    error_w: np.ndarray
+    error_wa: np.ndarray
+    error_pa: np.ndarray
+    cam_centres_gt: np.ndarray | None = None
+    cam_centres_pred: np.ndarray | None = None
+    track_ids: list[str] = field(default_factory=list)
+    person_ids: list[str] = field(default_factory=list)
+    up: tuple[float, float, float] = (0.0, -1.0, 0.0)
+
+    def save(self, path: str | os.PathLike, params: Mapping[str, Any] | None = None, inputs: Mapping[str, Any] | None = None) -> Path:
+        """Write the ``evaluate`` artifact (atomic, validated)."""
+        data = {
+            "phases": self.phases,
+            "track_ids": self.track_ids,
+            "person_ids": self.person_ids,
+            "match": self.match.astype(np.int32),
+            "match_iou": self.match_iou,
+            "gt_root": self.gt_root,
+            "gt_valid": self.gt_valid,
+            "pred_root": self.pred_root,
+            "pred_mask": self.pred_mask,
+            "error_w": self.error_w,
+            "error_wa": self.error_wa,
+            "error_pa": self.error_pa,
+        }
+        if self.cam_centres_gt is not None:
+            data["cam_centres_gt"] = self.cam_centres_gt
+        if self.cam_centres_pred is not None:
+            data["cam_centres_pred"] = self.cam_centres_pred
+        attrs = {
+            "dataset": self.dataset,
+            "seq": self.seq,
+            "chunk": self.chunk,
+            "fps": self.fps,
+            "protocol": self.protocol,
+            "up": list(map(float, self.up)),
+            "rows": self.rows,
+        }
+        return artifacts.write(path, "evaluate", data, attrs, params=params, inputs=inputs)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> ChunkEvaluation:
+        """Read an ``evaluate`` artifact (validated; raises ArtifactError naming the file)."""
+        a = artifacts.read(path, "evaluate")
+        return cls(
+            dataset=a.attrs["dataset"],
+            seq=a.attrs["seq"],
+            chunk=a.attrs["chunk"],
+            fps=a.attrs["fps"],
+            protocol=a.attrs["protocol"],
+            phases=list(a["phases"]),
+            rows=list(a.attrs["rows"]),
+            match=a["match"].astype(np.int64),
+            match_iou=a["match_iou"],
+            gt_root=a["gt_root"],
+            gt_valid=a["gt_valid"],
+            pred_root=a["pred_root"],
+            pred_mask=a["pred_mask"],
+            error_w=a["error_w"],
+            error_wa=a["error_wa"],
+            error_pa=a["error_pa"],
+            cam_centres_gt=a.data.get("cam_centres_gt"),
+            cam_centres_pred=a.data.get("cam_centres_pred"),
+            track_ids=list(a["track_ids"]),
+            person_ids=list(a["person_ids"]),
+            up=tuple(a.attrs["up"]),
+        )
+
+
+def evaluate_chunk(
+    pred_phases: Mapping[str, PhasePrediction],
+    gt: GroundTruth,
+    pred_keypoints: np.ndarray,
+    *,
+    dataset: str,
+    seq: str,
+    chunk: str,
+    fps: float,
+    protocol: str = "smpl22-eval14",
+    params: EvalParams | None = None,
+    track_ids: Sequence[str] | None = None,
+    pred_keypoint_valid: np.ndarray | None = None,
+) -> ChunkEvaluation:
+    """Associate once, then compute joint and camera metrics for every phase.
+
+    Args:
+        pred_phases: phase name -> prediction, in table order.
+        gt: the chunk's ground truth.
+        pred_keypoints (BxTxKx3): the predicted tracks' 2D keypoints (for the association).
+        dataset, seq, chunk: identify the rows.
+        fps: frame rate of the chunk (for the m/s² acceleration).
+        protocol: the joint protocol of the arrays (a key of ``joints.PROTOCOLS``).
+        params: :class:`EvalParams`.
+        track_ids (B,): names of the predicted tracks (default "0", "1", ...).
+        pred_keypoint_valid (BxT): frames where the tracks were detected (default: any box).
+    Returns:
+        :class:`ChunkEvaluation`.
+    """
+    params = params or EvalParams()
+    where = f"{dataset}/{seq}/{chunk}"
+    if protocol not in PROTOCOLS:
+        raise InputError(f"{where}: unknown joint protocol {protocol!r}; known: {sorted(PROTOCOLS)}")
+    if not fps > 0:
+        raise InputError(f"{where}: fps must be positive, got {fps}")
+    gj = _check("ground-truth joints", gt.joints, (None, None, None, 3), where).astype(np.float64)
+    G, T, J = gj.shape[:3]
+    gv = _check("ground-truth valid", gt.valid, (G, T), where).astype(bool) & np.isfinite(gj).all((-1, -2))
+    gkp = _check("ground-truth keypoints", gt.keypoints, (G, T, None, 3), where)
+    pkp = _check("predicted keypoints", pred_keypoints, (None, T, None, 3), where)
+    B = pkp.shape[0]
+    assoc = associate_keypoints(
+        pkp, gkp, gv, pred_keypoint_valid, min_iou=params.min_iou, min_conf=params.min_conf, min_points=params.min_points
+    )
+    counts = assoc.counts()
+    log.info("%s: association %s", where, counts)
+
+    gt_cams = gt.cam_R is not None and gt.cam_t is not None
+    if gt_cams:
+        gR = _check("ground-truth cam_R", gt.cam_R, (T, 3, 3), where).astype(np.float64)
+        gt_t = _check("ground-truth cam_t", gt.cam_t, (T, 3), where).astype(np.float64)
+        gcv = np.ones(T, bool) if gt.cam_valid is None else _check("ground-truth cam_valid", gt.cam_valid, (T,), where).astype(bool)
+        gcv &= np.isfinite(gR).all((-1, -2)) & np.isfinite(gt_t).all(-1)
+        cam_gt = np.where(gcv[:, None], camera_centres(gR, gt_t), np.nan)
+
+    phases = list(pred_phases)
+    P = len(phases)
+    nanf = lambda *s: np.full(s, np.nan)  # noqa: E731
+    pred_root, pred_mask = nanf(P, B, T, 3), np.zeros((P, B, T), bool)
+    errs = {k: nanf(P, B, T) for k in ("w", "wa", "pa")}
+    cam_pred = nanf(P, T, 3) if gt_cams else None
+    rows = []
+    for p, name in enumerate(phases):
+        ph = pred_phases[name]
+        w = f"{where} phase {name!r}"
+        row: dict[str, Any] = {"dataset": dataset, "seq": seq, "chunk": chunk, "phase": name, "protocol": protocol}
+        flags = []
+        jm = cm = None
+        missing = 0
+        if not ph.failed:
+            pj = _check("joints", ph.joints, (B, T, J, 3), w).astype(np.float64)
+            pm = _check("track_mask", ph.track_mask, (B, T), w).astype(bool) & np.isfinite(pj).all((-1, -2))
+            pred_mask[p] = pm
+            gvm = np.zeros((B, T), bool)
+            b, t = np.nonzero(assoc.match >= 0)
+            gvm[b, t] = gv[assoc.match[b, t], t]
+            missing = int((gvm & ~pm).sum())
+            flat = flatten_matched(pj, gj, assoc.match, gvm & pm)
+            jm = joint_metrics(flat, fps, params.n_align)
+            if jm.n_frames == 0:
+                flags.append("no_frames")
+            elif jm.n_frames < params.n_align:
+                flags.append("few_frames")
+            for k, arr in (("w", jm.frame_w), ("wa", jm.frame_wa), ("pa", jm.frame_pa)):
+                errs[k][p, flat.track, flat.frame] = 1000.0 * arr
+            if jm.wa_transform is not None:
+                s, R, tt = jm.wa_transform
+                root = _root(pj)
+                pred_root[p][pm] = apply_sim(s, R, tt, root[pm])
+            has_cams = ph.cam_R is not None and ph.cam_t is not None
+            if has_cams:
+                pR = _check("cam_R", ph.cam_R, (T, 3, 3), w).astype(np.float64)
+                pt = _check("cam_t", ph.cam_t, (T, 3), w).astype(np.float64)
+                if gt_cams:
+                    ok = gcv & np.isfinite(pR).all((-1, -2)) & np.isfinite(pt).all(-1)
+                    cm = camera_metrics(pR, pt, gR, gt_t, ok, alpha=float(ph.alpha))
+                    if cm.degenerate:
+                        flags.append("cam_degenerate")
+                    if jm.wa_transform is not None:
+                        cam_pred[p] = apply_sim(s, R, tt, camera_centres(pR, pt))
+        nan = float("nan")
+        row.update(
+            w_mpjpe_mm=1000.0 * jm.w_mpjpe if jm else nan,
+            wa_mpjpe_mm=1000.0 * jm.wa_mpjpe if jm else nan,
+            accel_mm=1000.0 * jm.accel_official if jm else nan,
+            pa_mpjpe_mm=1000.0 * jm.pa_mpjpe if jm else nan,
+            accel_ms2=jm.accel if jm else nan,
+            ate_m=cm.ate if cm else nan,
+            ate_pct=cm.ate_pct if cm else nan,
+            rre_deg=cm.rre_deg if cm else nan,
+            are_deg=cm.are_deg if cm else nan,
+            alpha=float(ph.alpha) if ph.cam_R is not None else nan,
+            alpha_true=cm.alpha_true if cm else nan,
+            alpha_err_pct=100.0 * cm.alpha_rel_err if cm else nan,
+            n_frames=jm.n_frames if jm else 0,
+            n_triplets=jm.n_triplets if jm else 0,
+            pred_missing=missing,
+            **counts,
+            fallbacks=";".join(ph.fallbacks),
+            failed=ph.failed,
+            flags=";".join(flags),
+        )
+        rows.append(row)
+    return ChunkEvaluation(
+        dataset=dataset,
+        seq=seq,
+        chunk=chunk,
+        fps=float(fps),
+        protocol=protocol,
+        phases=phases,
+        rows=rows,
+        match=assoc.match,
+        match_iou=assoc.iou,
+        gt_root=np.where(gv[..., None], _root(gj), np.nan),
+        gt_valid=gv,
+        pred_root=pred_root,
+        pred_mask=pred_mask,
+        error_w=errs["w"],
+        error_wa=errs["wa"],
+        error_pa=errs["pa"],
+        cam_centres_gt=cam_gt if gt_cams else None,
+        cam_centres_pred=cam_pred,
+        track_ids=[str(x) for x in (track_ids if track_ids is not None else range(B))],
+        person_ids=[str(x) for x in (gt.person_ids or range(G))],
+        up=tuple(float(x) for x in gt.up),
+    )

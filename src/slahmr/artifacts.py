@@ -72,6 +72,7 @@ class Attr:
     doc: str
     unit: str = ""
     optional: bool = False
+    volatile: bool = False  # differs between identical runs (e.g. wall time): left out of content_digest
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,7 @@ PROVENANCE_ATTRS = (
     Attr("params", "json", "the step's resolved parameters"),
     Attr("config_digest", "str", "sha256 (16 hex) of the canonical JSON of `params`"),
     Attr("inputs", "json", "input name -> digest (file bytes, or an upstream artifact's content_digest)"),
-    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and step attributes"),
+    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and the non-volatile step attributes"),
     Attr("created_utc", "str", "ISO-8601 time of writing"),
 )
 
@@ -242,6 +243,72 @@ CAMERAS = register(
 )
 
 CAMERA_STATUS = {0: "registered", 1: "interpolated", 2: "rotation_only", 3: "static", 4: "low_confidence"}
+
+_WORLD = "world = the chunk's first camera (OpenCV axes: y down)"
+_FIT_FIELDS = (
+    Field("track_ids", "str", ("B",), "track ids (the fitted subset of tracks.h5, in its order)"),
+    Field("frame_index", "int64", ("T",), "index of each chunk frame into frames.h5"),
+    Field("vis", "int8", ("B", "T"), "ternary visibility inside the chunk (-1 outside the track interval, 0 occluded, 1 detected)"),
+    Field("root_orient", "float32", ("B", "T", 3), "root orientation, axis-angle", unit="rad", frame=_WORLD),
+    Field("trans", "float32", ("B", "T", 3), "root translation (pelvis at J0 + trans)", unit="m (alpha-scaled world)", frame=_WORLD),
+    Field("pose_body", "float32", ("B", "T", 21, 3), "body joint rotations 1..21, axis-angle", unit="rad"),
+    Field("pose_latent", "float32", ("B", "T", None), "the pose prior's variable (VPoser latent, or the pose feature of the open prior)"),
+    Field("shape", "float32", ("B", None), "per-person shape of the body backend"),
+    Field("alpha", "float64", (), "camera scale: world-to-camera is x_c = R x_w + alpha t (t of cameras.h5)"),
+    Field("joints", "float32", ("B", "T", 22, 3), "the 22 SMPL joints", unit="m (alpha-scaled world)", frame=_WORLD),
+    Field("cam_R", "float32", ("T", 3, 3), "world-to-camera rotation", frame="world -> camera"),
+    Field("cam_t", "float32", ("T", 3), "world-to-camera translation, already multiplied by alpha", unit="m", frame="world -> camera"),
+    Field("intrins", "float32", ("T", 4), "fx, fy, cx, cy", unit="px"),
+    Field("losses/*", "float64", (None,), "weighted loss term after each L-BFGS step (index 0: before the first); `total` is their sum"),
+)
+_FIT_ATTRS = (
+    Attr("stage", "int", "1 (root fit), 2 (smooth fit) or 3 (motion prior)"),
+    Attr("steps", "int", "L-BFGS steps run"),
+    Attr("evaluations", "int", "loss evaluations"),
+    Attr("wall_time_s", "float", "time spent optimising", unit="s", volatile=True),
+    Attr("diverged", "bool", "a non-finite loss or parameter appeared; the last good state was kept"),
+    Attr("diverged_step", "int", "step at which it diverged (-1: never)"),
+    Attr("converged", "bool", "stopped early because the loss stopped changing"),
+    Attr("opt_scale", "bool", "whether alpha was optimised"),
+    Attr("body_backend", "str", "body model backend (anny, smplh, smpl)"),
+    Attr("pose_prior", "str", "pose prior (vposer, gmm)"),
+    Attr("fps", "float", "frame rate of the sequence", unit="1/s"),
+    Attr("width", "int", "frame width", unit="px"),
+    Attr("height", "int", "frame height", unit="px"),
+    Attr("dropped_tracks", "json", "track id -> reason, for tracks of tracks.h5 not fitted in this chunk"),
+    Attr("flags", "json", "list of notable events (e.g. 'diverged', 'fallback_to_stage2')"),
+)
+
+STAGE1 = register(
+    Schema(
+        step="stage1",
+        version=1,
+        doc="Stage 1 (root fit): world initialisation of every track, then root orientation and translation fitted "
+        "to the 2D keypoints. Also holds the two baselines of the ablation: the tracker's camera-frame output "
+        "('PHALP+', identity cameras) and its placement in the world at alpha = 1 ('PHALP+ w/ SfM').",
+        dims={"B": "tracks", "T": "frames of the chunk"},
+        fields=_FIT_FIELDS
+        + (
+            Field("baseline/phalp_joints", "float32", ("B", "T", 22, 3), "tracker joints in the camera frame of each frame", unit="m", frame="camera"),
+            Field("baseline/init_joints", "float32", ("B", "T", 22, 3), "world initialisation at alpha = 1", unit="m", frame=_WORLD),
+            Field("baseline/init_root_orient", "float32", ("B", "T", 3), "world initialisation: root orientation", unit="rad", frame=_WORLD),
+            Field("baseline/init_trans", "float32", ("B", "T", 3), "world initialisation: translation", unit="m", frame=_WORLD),
+            Field("baseline/init_pose_body", "float32", ("B", "T", 21, 3), "world initialisation: body pose", unit="rad"),
+        ),
+        attrs=_FIT_ATTRS,
+    )
+)
+STAGE2 = register(
+    Schema(
+        step="stage2",
+        version=1,
+        doc="Stage 2 (smooth fit): adds body pose, shape and the camera scale alpha, with pose and shape priors "
+        "and joint smoothness.",
+        dims={"B": "tracks", "T": "frames of the chunk"},
+        fields=_FIT_FIELDS,
+        attrs=_FIT_ATTRS,
+    )
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -429,7 +496,7 @@ def write(
         "params": canonical_json(params),
         "config_digest": digest_obj(params),
         "inputs": canonical_json({k: input_digest(v) for k, v in (inputs or {}).items()}),
-        "content_digest": _content_digest(data, attrs),
+        "content_digest": _content_digest(data, {k: v for k, v in attrs.items() if not schema_attr(schema, k).volatile}),
         "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     path.parent.mkdir(parents=True, exist_ok=True)

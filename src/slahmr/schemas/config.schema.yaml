@@ -29,6 +29,7 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+      fit: {$ref: "#/$defs/fit"}
 
 $defs:
   dataset:
@@ -100,3 +101,64 @@ $defs:
         minimum: 50
         maximum: 100
         default: 95
+
+  fit_weight:
+    type: number
+    minimum: 0
+
+  fit:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: the optimisation stages (paper section 3; official weights and schedules by default)
+    properties:
+      dtype: {enum: [float32, float64], default: float32}
+      threads: {type: integer, minimum: 1, default: 2, description: torch threads of one fit job}
+      min_track_frames:
+        type: integer
+        minimum: 0
+        default: 20
+        description: a track needs more than this many detected frames in the chunk (official MIN_TRACK_LEN)
+      max_tracks: {type: integer, minimum: 1, default: 12, description: official MAX_NUM_TRACKS}
+      sigma_px: {type: number, exclusiveMinimum: 0, default: 100, description: Geman-McClure scale of the 2D term}
+      lbfgs:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: torch.optim.LBFGS settings of one outer step (official lr 1, max_iter 20, strong Wolfe)
+        properties:
+          lr: {type: number, exclusiveMinimum: 0, default: 1.0}
+          max_iter: {type: integer, minimum: 1, default: 20}
+          history_size: {type: integer, minimum: 1, default: 100}
+          tolerance_change: {type: number, minimum: 0, default: 1.0e-9}
+      stage1:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: root fit
+        properties:
+          steps: {type: integer, minimum: 0, default: 30}
+          weights:
+            type: object
+            default: {}
+            additionalProperties: false
+            properties:
+              joints2d: {$ref: "#/$defs/fit_weight", default: 0.001}
+              joints3d_smooth: {$ref: "#/$defs/fit_weight", default: 1.0}
+      stage2:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: smooth fit (adds pose, shape and the camera scale)
+        properties:
+          steps: {type: integer, minimum: 0, default: 60}
+          opt_scale: {type: boolean, default: true, description: optimise alpha (never for static, rotation-only or metric cameras)}
+          weights:
+            type: object
+            default: {}
+            additionalProperties: false
+            properties:
+              joints2d: {$ref: "#/$defs/fit_weight", default: 0.001}
+              joints3d_smooth: {$ref: "#/$defs/fit_weight", default: 10.0}
+              pose_prior: {$ref: "#/$defs/fit_weight", default: 0.04}
+              shape_prior: {$ref: "#/$defs/fit_weight", default: 0.05, description: multiplied by the number of frames T}

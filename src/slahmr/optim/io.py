@@ -1,0 +1,91 @@
+"""Reading and writing the stage artifacts (``stage1.h5``, ``stage2.h5``; schemas in artifacts.py)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .. import artifacts
+from .lbfgs import RunLog
+from .scene import Chunk
+from .stages import FitState
+
+
+def _np(x: torch.Tensor, dtype=np.float32) -> np.ndarray:
+    return x.detach().cpu().numpy().astype(dtype)
+
+
+def stage_data(chunk: Chunk, state: FitState, joints: torch.Tensor) -> dict[str, Any]:
+    """The datasets every stage artifact shares."""
+    alpha = float(state.log_alpha.exp())
+    data = {
+        "track_ids": list(chunk.track_ids),
+        "frame_index": chunk.frame_index.astype(np.int64),
+        "vis": chunk.vis.numpy().astype(np.int8),
+        "root_orient": _np(state.root_orient),
+        "trans": _np(state.trans),
+        "pose_body": _np(state.pose_body),
+        "pose_latent": _np(state.pose_z),
+        "shape": _np(state.shape),
+        "alpha": np.float64(alpha),
+        "joints": _np(joints),
+        "cam_R": _np(chunk.cam_R),
+        "cam_t": _np(chunk.cam_t * alpha),
+        "intrins": _np(chunk.intrins),
+    }
+    for k, v in state.run.history.items():
+        data[f"losses/{k}"] = np.asarray(v, dtype=np.float64)
+    return data
+
+
+def stage_attrs(stage: int, chunk: Chunk, run: RunLog, opt_scale: bool, body_backend: str, pose_prior: str, flags: list[str]) -> dict:
+    return {
+        "stage": stage,
+        "steps": run.steps,
+        "evaluations": run.evaluations,
+        "wall_time_s": run.wall_time_s,
+        "diverged": run.diverged,
+        "diverged_step": run.diverged_step,
+        "converged": run.converged,
+        "opt_scale": opt_scale,
+        "body_backend": body_backend,
+        "pose_prior": pose_prior,
+        "fps": chunk.fps,
+        "width": chunk.width,
+        "height": chunk.height,
+        "dropped_tracks": dict(chunk.dropped),
+        "flags": list(flags),
+    }
+
+
+def state_from_artifact(art: artifacts.Artifact, dtype=torch.float32) -> FitState:
+    """The fitted state stored in a stage artifact (to start the next stage from it)."""
+
+    def t(name):
+        return torch.as_tensor(np.asarray(art[name]), dtype=dtype)
+
+    return FitState(
+        root_orient=t("root_orient"),
+        trans=t("trans"),
+        pose_z=t("pose_latent"),
+        pose_body=t("pose_body"),
+        shape=t("shape"),
+        log_alpha=torch.log(torch.as_tensor(float(art["alpha"]), dtype=dtype)),
+    )
+
+
+def write_stage(
+    path: str | Path,
+    stage: int,
+    data: Mapping[str, Any],
+    attrs: Mapping[str, Any],
+    params: Mapping[str, Any],
+    inputs: Mapping[str, str | Path],
+) -> artifacts.Artifact:
+    step = f"stage{stage}"
+    artifacts.write(path, step, data, attrs, params=params, inputs=inputs)
+    return artifacts.read(path, step)

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .. import ConfigError
-from .base import Adapter, Sequence, sanitize_name
+from .base import Adapter, DataSource, Intrinsics, Sequence, default_intrinsics, fixed_chunks, sanitize_name
 
 _ADAPTERS: dict[str, type[Adapter]] = {}
 
@@ -35,7 +35,17 @@ def get_adapter(spec: Mapping[str, Any]) -> Adapter:
 
 
 def _load_builtin() -> None:
-    from . import video  # noqa: F401  (registers itself)
+    from . import egobody, generic, posetrack, threedpw, video  # noqa: F401  (each registers itself)
 
 
-__all__ = ["Adapter", "Sequence", "get_adapter", "register", "sanitize_name"]
+__all__ = [
+    "Adapter",
+    "DataSource",
+    "Intrinsics",
+    "Sequence",
+    "default_intrinsics",
+    "fixed_chunks",
+    "get_adapter",
+    "register",
+    "sanitize_name",
+]

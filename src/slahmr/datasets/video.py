@@ -4,8 +4,12 @@ Two layouts are recognised under ``root``:
 
 * plain: ``root/<name>.mp4`` (any video extension) and ``root/<name>/*.jpg|png``;
 * the official SLAHMR custom-video layout: ``root/videos/<seq>.mp4`` or ``root/images/<seq>/``
-  (with ``root/slahmr/track_preds/<seq>/`` and ``root/slahmr/shot_idcs/<seq>.json`` when the
-  official preprocessing already ran; used by the tracks step).
+  (``images/<seq>/`` wins: the official preprocessing extracted it and the tracker ran on it), with
+  the tracker output of the official preprocessing when it ran:
+  ``root/slahmr/track_preds/<seq>/`` (or the raw pkl ``root/slahmr/phalp_out/<seq>/<seq>.pkl``)
+  and ``root/slahmr/shot_idcs/<seq>.json``. Sequences with a shot file are chunked by shot.
+
+Options: ``fps`` (rate of image folders).
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from pathlib import Path
 
 from ..frames import IMAGE_EXTS, VIDEO_EXTS, natural_key
 from . import register
-from .base import Adapter, Sequence, sanitize_name
+from .base import Adapter, Sequence, find_official_outputs, sanitize_name
 
 
 def _is_image_folder(p: Path) -> bool:
@@ -28,6 +32,7 @@ def _count_images(p: Path) -> int:
 @register
 class VideoAdapter(Adapter):
     type = "video"
+    OPTIONS = {"fps": None}
 
     def discover(self) -> list[Sequence]:
         self._require_root()
@@ -35,8 +40,8 @@ class VideoAdapter(Adapter):
         seqs: dict[str, Sequence] = {}
         fps = self.options.get("fps")
         if official:
-            # images/<seq>/ wins over videos/<seq>.mp4: the official preprocessing extracted them already
-            for v in sorted((self.root / "videos").glob("*"), key=lambda p: natural_key(p.name)) if (self.root / "videos").is_dir() else []:
+            vids = self.root / "videos"
+            for v in sorted(vids.glob("*"), key=lambda p: natural_key(p.name)) if vids.is_dir() else []:
                 if v.suffix.lower() in VIDEO_EXTS:
                     seqs[sanitize_name(v.stem)] = Sequence(sanitize_name(v.stem), v, extra=self._official_extra(v.stem))
             img_root = self.root / "images"
@@ -54,10 +59,12 @@ class VideoAdapter(Adapter):
         return list(seqs.values())
 
     def _official_extra(self, stem: str) -> dict:
-        base = self.root / "slahmr"
-        extra = {}
-        if (base / "track_preds" / stem).is_dir():
-            extra["track_preds"] = base / "track_preds" / stem
-        if (base / "shot_idcs" / f"{stem}.json").is_file():
-            extra["shot_idcs"] = base / "shot_idcs" / f"{stem}.json"
+        src, shots = find_official_outputs(self.root / "slahmr", stem)
+        extra: dict = {}
+        if src is not None:
+            extra["tracks"] = src
+            if src.format == "track_preds":
+                extra["track_preds"] = src.path
+        if shots is not None:
+            extra["shot_idcs"] = shots
         return extra

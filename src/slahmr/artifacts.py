@@ -160,7 +160,7 @@ FRAMES = register(
 TRACKS = register(
     Schema(
         step="tracks",
-        version=1,
+        version=2,
         doc="People tracks of one sequence with the tracker's camera-frame body parameters (SMPL "
         "convention), on the frame grid of frames.h5. Missing frames inside a track are interpolated "
         "(SO(3) slerp for rotations, linear otherwise) and flagged in `interpolated`.",
@@ -188,8 +188,11 @@ TRACKS = register(
             Attr("focal", "float", "focal length the camera-frame translations assume (official: 0.5 (W + H))", unit="px"),
             Attr("width", "int", "frame width the boxes refer to", unit="px"),
             Attr("height", "int", "frame height the boxes refer to", unit="px"),
-            Attr("selection", "json", "track selection: rule, thresholds, ids kept and dropped (with reasons)"),
+            Attr("selection", "json", "track selection: rule, thresholds, ids kept and dropped (with reasons), per-chunk selections"),
             Attr("warnings", "json", "counted import warnings (e.g. skipped frames), list of strings"),
+            Attr("has_params", "bool", "false when the source has no body parameters (PoseTrack ground-truth tracks): "
+                 "root_orient, pose_body, betas and cam_trans are then zero", optional=True),
+            Attr("image_scale", "float", "frame pixels per tracker pixel (boxes were multiplied by it)", optional=True),
         ),
     )
 )

@@ -29,6 +29,8 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+      tracks: {$ref: "#/$defs/tracks"}
+      keypoints: {$ref: "#/$defs/keypoints"}
 
 $defs:
   dataset:
@@ -100,3 +102,120 @@ $defs:
         minimum: 50
         maximum: 100
         default: 95
+
+  tracks:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: import a tracker's output (PHALP / 4D-Humans pkl, SLAHMR track_preds JSON, PoseTrack annotations) -> tracks.h5
+    properties:
+      format:
+        enum: [auto, phalp_pkl, track_preds, posetrack]
+        default: auto
+        description: source format; auto decides by the path (.pkl, a folder, a .json). The workflow sets it from the dataset adapter.
+      shots:
+        type: [string, "null"]
+        default: null
+        description: shot_idcs JSON {frame file name -> shot index}; null uses the pkl's own shot flags, or shot 0 everywhere. The workflow sets it from the dataset adapter.
+      chunks:
+        type: [array, "null"]
+        items: {type: string, pattern: "^(all|[0-9]+-[0-9]+|shot-[0-9]+)$"}
+        default: null
+        description: chunks to select tracks for (the workflow sets the dataset's chunks); null means the whole sequence ("all")
+      track_ids:
+        oneOf:
+          - {type: string, pattern: "^(all|longest-[0-9]+|[0-9A-Za-z_]+(-[0-9A-Za-z_]+)*)$"}
+          - {type: array, items: {type: string}, minItems: 1}
+        default: all
+        description: official selection syntax per chunk - all (the max_tracks longest), longest-N, or explicit ids "001-007" (or a list)
+      min_length:
+        type: integer
+        minimum: 0
+        default: 20
+        description: a track is kept only with MORE than this many detected frames in a chunk (official MIN_TRACK_LEN)
+      max_tracks:
+        type: integer
+        minimum: 1
+        default: 12
+        description: at most this many tracks per chunk for track_ids all (official MAX_NUM_TRACKS)
+      match:
+        enum: [name, order]
+        default: name
+        description: how tracker frames map onto frames.h5 - by file stem (name), or the k-th tracker frame is source frame k (order)
+      interpolate:
+        type: boolean
+        default: true
+        description: fill missing frames inside a track (SO(3) slerp for rotations, linear for translation, betas and boxes)
+      box_conf:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.4
+        description: for sources without boxes (track_preds JSON), keypoints with at least this confidence make the box
+      box_margin:
+        type: number
+        minimum: 0
+        default: 0.1
+        description: keypoint boxes are enlarged by this fraction of their width/height on each side
+      tracker_image_size:
+        type: [array, "null"]
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 2
+        maxItems: 2
+        default: null
+        description: "[W, H] of the images the tracker saw, for sources that do not record it (JSON); null = the source frames"
+
+  keypoints:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: 2D keypoints per track and frame (COCO-17) -> keypoints.h5
+    properties:
+      source:
+        enum: [auto, vitpose_pkl, track_preds_json, openpose_json, posetrack, rtmlib]
+        default: auto
+        description: auto uses the dataset's keypoints, else those of the tracks' source, else the detector when a model is set
+      path:
+        type: [string, "null"]
+        default: null
+        description: file or folder of the keypoints (the workflow sets it from the dataset adapter)
+      conf_threshold:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.4
+        description: confidences below this are set to 0 with x and y (the point is ignored; official MIN_KEYP_CONF)
+      match:
+        enum: [name, order]
+        default: name
+        description: how keypoint files map onto frames.h5 (see steps.tracks.match)
+      min_iou:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.3
+        description: per-frame files with several people (plain OpenPose, PoseTrack) are matched to tracks by box IoU at least this
+      detector:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: top-down pose model run on the track boxes through rtmlib + onnxruntime (pip install "slahmr[pose]")
+        properties:
+          model:
+            type: [string, "null"]
+            default: null
+            description: path of the ONNX model file (never downloaded); e.g. an RTMPose-m or ViTPose COCO-17 export
+          kind:
+            enum: [rtmpose, vitpose]
+            default: rtmpose
+            description: output decoding - rtmpose (SimCC x/y vectors) or vitpose (heatmaps)
+          input_size:
+            type: array
+            items: {type: integer, minimum: 8}
+            minItems: 2
+            maxItems: 2
+            default: [192, 256]
+            description: model input [width, height]
+          device:
+            enum: [cpu, cuda]
+            default: cpu

@@ -22,4 +22,5 @@ dependencies:
       - anny==0.6.2
       - matplotlib>=3.8
       - scikit-image>=0.22
+      - joblib>=1.3
       - -e ..

@@ -4,7 +4,7 @@
 # `slahmr` package (one module per step), and `workflow/rules/common.smk` asks
 # `slahmr.pipeline.Plan` for sequences, chunks, paths and parameters.
 #
-# Layout:  {work_dir}/{dataset}/{seq}/frames.h5 (+ frames/)
+# Layout:  {work_dir}/{dataset}/{seq}/frames.h5 (+ frames/), tracks.h5, keypoints.h5
 #          {work_dir}/{dataset}/{seq}/{chunk}/<step>.h5
 #          {work_dir}/logs/...  {work_dir}/benchmarks/...   {results_dir}/{dataset}/...
 
@@ -26,6 +26,8 @@ wildcard_constraints:
 
 
 include: "workflow/rules/frames.smk"
+include: "workflow/rules/tracks.smk"
+include: "workflow/rules/keypoints.smk"
 
 
 rule all:

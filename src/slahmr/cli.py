@@ -19,6 +19,9 @@ from . import SlahmrError, __version__
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "tracks": ("slahmr.tracks", "import PHALP / 4D-Humans / track_preds tracks onto the frames -> tracks.h5"),
+    "keypoints": ("slahmr.keypoints", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),
+    "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
 }

@@ -7,6 +7,7 @@ importable and unit-testable without Snakemake.
 Artifact layout under ``work_dir``::
 
     {work}/{dataset}/{seq}/frames.h5           + frames/   (per sequence)
+    {work}/{dataset}/{seq}/tracks.h5, keypoints.h5          (per sequence)
     {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
     {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
 """
@@ -17,12 +18,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import ConfigError
+from . import ConfigError, InputError
 from ._util import canonical_json
 from .config import dataset_step_params, validate_config
-from .datasets import Adapter, Sequence, get_adapter
+from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
 
-PER_SEQUENCE_STEPS = ("frames",)
+PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
 
 
 class Plan:
@@ -78,18 +79,81 @@ class Plan:
                     out += [self.artifact(step, ds, s.name, c) for c in self.chunks(ds, s.name)]
         return out
 
+    def final_targets(self) -> list[str]:
+        """The default run's targets: keypoints.h5 of every sequence that has a tracker output,
+        frames.h5 of the others (no tracker runs inside slahmr: run PHALP / 4D-Humans first)."""
+        out = []
+        for ds in self.datasets():
+            for s in self.sequences(ds):
+                has_tracks = self.tracks_source(ds, s.name) is not None
+                out.append(self.artifact("keypoints" if has_tracks else "frames", ds, s.name))
+        return out
+
     # ---- inputs and parameters -------------------------------------------------------------
 
     def frame_source(self, dataset: str, seq: str) -> str:
         return str(self.sequence(dataset, seq).frames)
 
+    def tracks_source(self, dataset: str, seq: str) -> DataSource | None:
+        return self.adapter(dataset).tracks_source(self.sequence(dataset, seq))
+
+    def keypoints_source(self, dataset: str, seq: str) -> DataSource | None:
+        return self.adapter(dataset).keypoints_source(self.sequence(dataset, seq))
+
+    def intrinsics(self, dataset: str, seq: str) -> Intrinsics | None:
+        """Known intrinsics of a sequence in source pixels (None: the default camera)."""
+        return self.adapter(dataset).intrinsics(self.sequence(dataset, seq))
+
+    def ground_truth(self, dataset: str, seq: str):
+        """The sequence's :class:`~slahmr.datasets.ground_truth.GroundTruth`, or None."""
+        return self.adapter(dataset).ground_truth(self.sequence(dataset, seq))
+
+    def tracks_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the tracks rule: frames.h5, the tracker output and its shot file."""
+        src = self.tracks_source(dataset, seq)
+        if src is None:
+            raise InputError(
+                f"dataset {dataset!r}, sequence {seq!r}: no tracker output found (see docs/datasets.md for where "
+                "the adapter looks); slahmr imports PHALP / 4D-Humans results, it does not run a tracker"
+            )
+        out = {"frames": self.artifact("frames", dataset, seq), "source": str(src.path)}
+        if src.shots is not None:
+            out["shots"] = str(src.shots)
+        return out
+
+    def keypoints_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder or model."""
+        out = {"tracks": self.artifact("tracks", dataset, seq), "frames": self.artifact("frames", dataset, seq)}
+        p = self.params("keypoints", dataset, seq)
+        if p["source"] == "rtmlib":
+            out["model"] = str(p["detector"]["model"])
+        elif p["path"] is not None:
+            out["source"] = str(p["path"])
+        return out
+
     def params(self, step: str, dataset: str, seq: str | None = None) -> dict:
         """Resolved parameters of ``step`` for a dataset (and sequence-specific facts it implies)."""
         p = dataset_step_params(self.config, step, dataset)
-        if step == "frames" and seq is not None:
-            s = self.sequence(dataset, seq)
-            if s.fps is not None:
-                p["image_fps"] = float(s.fps)
+        if seq is None:
+            return p
+        s = self.sequence(dataset, seq)
+        if step == "frames" and s.fps is not None:
+            p["image_fps"] = float(s.fps)
+        elif step == "tracks":
+            src = self.tracks_source(dataset, seq)
+            if src is not None:
+                if p["format"] == "auto":
+                    p["format"] = src.format
+                if p["shots"] is None and src.shots is not None:
+                    p["shots"] = str(src.shots)
+            if p["chunks"] is None:
+                p["chunks"] = self.chunks(dataset, seq) or ["all"]
+        elif step == "keypoints" and p["source"] == "auto":
+            src = self.keypoints_source(dataset, seq)
+            if p["path"] is None and src is not None:
+                p["source"], p["path"] = src.format, str(src.path)
+            elif p["path"] is None and p["detector"]["model"]:
+                p["source"] = "rtmlib"
         return p
 
     def params_json(self, step: str, dataset: str, seq: str | None = None) -> str:

@@ -14,8 +14,8 @@ ENV = "../../envs/slahmr.yaml"
 
 
 def final_targets():
-    """Targets of the default run: the last implemented step for every sequence of every dataset."""
-    return PLAN.targets("frames")
+    """Targets of the default run: keypoints.h5 per sequence with tracker output, else frames.h5."""
+    return PLAN.final_targets()
 
 
 def frames_source(wildcards):
@@ -24,3 +24,19 @@ def frames_source(wildcards):
 
 def frames_params(wildcards):
     return PLAN.params_json("frames", wildcards.dataset, wildcards.seq)
+
+
+def tracks_inputs(wildcards):
+    return PLAN.tracks_inputs(wildcards.dataset, wildcards.seq)
+
+
+def tracks_params(wildcards):
+    return PLAN.params_json("tracks", wildcards.dataset, wildcards.seq)
+
+
+def keypoints_inputs(wildcards):
+    return PLAN.keypoints_inputs(wildcards.dataset, wildcards.seq)
+
+
+def keypoints_params(wildcards):
+    return PLAN.params_json("keypoints", wildcards.dataset, wildcards.seq)

@@ -104,6 +104,27 @@ def test_downscaled_frames_rescale_boxes_not_translation(seq, tmp_path):
     assert half.attrs["focal"] == pytest.approx(0.5 * full.attrs["focal"]) and half.attrs["image_scale"] == 0.5
 
 
+def test_video_frames_matched_by_order_and_tracker_image_size(tmp_path):
+    from conftest import write_video
+
+    vid = write_video(tmp_path / "v.mp4", n=N, w=W, h=H)
+    extract_frames(vid, tmp_path / "w" / "frames.h5")  # source names frame_000000 ...
+    names = image_names(N)  # the tracker saw ffmpeg's 1-based 000001.jpg ...
+    pkl = write_pkl(tmp_path / "s.pkl", phalp_frames(names, [A]))
+    with pytest.raises(InputError, match="none of its 40 frames.*try steps.tracks.match: order"):
+        import_tracks(tmp_path / "w" / "frames.h5", pkl, tmp_path / "w" / "tracks.h5")
+    art = import_tracks(tmp_path / "w" / "frames.h5", pkl, tmp_path / "w" / "tracks.h5", {"match": "order"})
+    assert (art["vis"][0, A.frames] == 1).all() and art["vis"][0, 12] == 0
+    # JSON records no image size: say the tracker saw 2x larger images
+    tp = write_track_preds_tree(tmp_path / "tp", [f"frame_{i:06d}.jpg" for i in range(N)], [A])
+    big = import_tracks(tmp_path / "w" / "frames.h5", tp, tmp_path / "w" / "t2.h5", {"tracker_image_size": [2 * W, 2 * H]})
+    same = import_tracks(tmp_path / "w" / "frames.h5", tp, tmp_path / "w" / "t3.h5")
+    np.testing.assert_allclose(big["boxes"], 0.5 * same["boxes"], rtol=1e-6)
+    assert big.attrs["image_scale"] == 0.5 and big.attrs["focal"] == pytest.approx(same.attrs["focal"])
+    with pytest.raises(InputError, match="another aspect ratio"):
+        import_tracks(tmp_path / "w" / "frames.h5", tp, tmp_path / "w" / "t4.h5", {"tracker_image_size": [W, 2 * H]})
+
+
 def test_track_preds_json_with_shots_and_resampled_frames(seq):
     tmp, names, _ = seq
     tp = write_track_preds_tree(tmp / "slahmr" / "track_preds" / "s", names, [A, SHORT])

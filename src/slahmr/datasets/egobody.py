@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import InputError
+from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
 from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints
@@ -123,7 +124,7 @@ class EgoBodyAdapter(Adapter):
                     continue
                 raise InputError(f"dataset {self.name!r}: {name} has {len(matches)} PV folders {matches}; expected one")
             pv = matches[0]
-            images = sorted(p.name for p in pv.glob("*.jpg"))
+            images = sorted((p.name for p in pv.glob("*.jpg")), key=natural_key)  # the frames step's order
             if not images:
                 raise InputError(f"{pv}: no jpg frames")
             src, shots = find_official_outputs(self.root / "slahmr", name, ("", self.options["split"]))

@@ -87,8 +87,8 @@ def test_plain_openpose_per_frame_matched_by_iou(seq):
         stranger[:, :2], stranger[:, 2] = [[300 + j, 300 + j] for j in range(25)], 0.9
         people.append({"pose_keypoints_2d": stranger.reshape(-1).tolist()})
         (op / f"{n[:-4]}_keypoints.json").write_text(json.dumps({"people": people}))
-    art = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp.h5",
-                           {"source": "openpose_json", "path": str(op)})
+    art = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp.h5", {"path": str(op)})
+    assert art.attrs["source_format"] == "openpose_json"  # auto: a folder of per-frame files
     np.testing.assert_allclose(art["keypoints"][1, A.frames], expected_coco(A, A.frames), rtol=1e-6)
     np.testing.assert_allclose(art["keypoints"][0, B.frames], expected_coco(B, B.frames), rtol=1e-6)
     assert any("not matched to a track" in w for w in art.attrs["warnings"])

@@ -51,7 +51,14 @@ def resolve_source(p: dict, tracks: artifacts.Artifact) -> tuple[str, Path | Non
     if src == "auto":
         if path is not None:
             pth = Path(path)
-            src = "vitpose_pkl" if pth.suffix == ".pkl" else "posetrack" if pth.suffix == ".json" else "track_preds_json"
+            if pth.suffix == ".pkl":
+                src = "vitpose_pkl"
+            elif pth.suffix == ".json":
+                src = "posetrack"
+            elif pth.is_dir() and not any(c.is_dir() for c in pth.iterdir()):
+                src = "openpose_json"  # per-frame files with every person
+            else:
+                src = "track_preds_json"
         elif tracks.attrs["source_format"] in _FROM_TRACKS:
             src, path = _FROM_TRACKS[tracks.attrs["source_format"]], tracks.attrs["source"]
         elif p["detector"]["model"]:

@@ -98,6 +98,15 @@ def step_params(step: str, overrides: Mapping[str, Any] | None = None, where: st
     return _validate(dict(overrides or {}), step_schema(step), where or f"steps.{step}")
 
 
+def section_params(section: str, overrides: Mapping[str, Any] | None = None) -> dict:
+    """A top-level section (e.g. ``body``): ``overrides`` validated, defaults filled."""
+    props = schema()["properties"]
+    if section not in props or section == "steps":
+        raise ConfigError(f"unknown configuration section {section!r}")
+    sub = {k: v for k, v in props[section].items() if k != "default"}
+    return _validate(dict(overrides or {}), sub, section)
+
+
 def dataset_step_params(config: Mapping[str, Any], step: str, dataset: str) -> dict:
     """Resolved parameters of ``step`` for ``dataset``: dataset overrides merged over ``steps.<step>``."""
     base = dict(config.get("steps", {}).get(step, {}))

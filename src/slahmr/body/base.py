@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .skeleton import NUM_BODY_JOINTS, SMPL_JOINTS, SMPL_PARENTS
+from ..geometry import rotvec_to_rotmat
+from .skeleton import COCO17_TO_OPENPOSE25, NUM_BODY_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 
 
 @dataclass
@@ -75,20 +76,42 @@ class BodyModel(torch.nn.Module, ABC):
     ) -> Tensor:
         """Detector-style keypoints, (..., 17, 3) for ``coco17`` or (..., 25, 3) for ``openpose25``."""
         kp = self.forward(root_orient, pose_body, trans, shape, keypoints=True).keypoints
-        if layout == "coco17":
-            return kp
-        if layout == "openpose25":
-            from .skeleton import COCO17_TO_OPENPOSE25
-
-            out = kp.new_zeros(kp.shape[:-2] + (25, 3))
-            out[..., list(COCO17_TO_OPENPOSE25), :] = kp
-            return out
-        raise ValueError(f"unknown keypoint layout {layout!r}")
+        return keypoint_layout(kp, layout)
 
     @property
     @abstractmethod
     def faces(self) -> Tensor:
         """Triangle indices (F, 3), long."""
+
+
+def keypoint_layout(kp: Tensor, layout: str = "coco17") -> Tensor:
+    """COCO-17 keypoints (...x17xD) in ``layout``: ``coco17`` (as they are) or ``openpose25``.
+
+    OpenPose-25 slots without a COCO keypoint (neck, mid-hip, feet) are zero, as in the official
+    SLAHMR keypoint files.
+    """
+    if layout == "coco17":
+        return kp
+    if layout == "openpose25":
+        out = kp.new_zeros(kp.shape[:-2] + (25, kp.shape[-1]))
+        out[..., list(COCO17_TO_OPENPOSE25), :] = kp
+        return out
+    raise ValueError(f"unknown keypoint layout {layout!r}; expected 'coco17' or 'openpose25'")
+
+
+def local_rotmats(root_orient: Tensor, pose_body: Tensor) -> Tensor:
+    """SMPL-convention parameters to the 22 local rotations, batch shapes broadcast.
+
+    Args:
+        root_orient (...x3): root axis-angle.
+        pose_body (...x21x3 or ...x63): body axis-angle, joints 1..21.
+    Returns:
+        (...x22x3x3) rotation matrices, the root first.
+    """
+    pose = as_pose21(pose_body)
+    batch = torch.broadcast_shapes(root_orient.shape[:-1], pose.shape[:-2])
+    aa = torch.cat([root_orient.expand(*batch, 3)[..., None, :], pose.expand(*batch, NUM_BODY_JOINTS, 3)], dim=-2)
+    return rotvec_to_rotmat(aa)
 
 
 def as_pose21(pose_body: Tensor) -> Tensor:

@@ -24,6 +24,23 @@ def tree_levels(parents: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
     return tuple(tuple(j for j in range(len(parents)) if depth[j] == d) for d in range(max(depth) + 1))
 
 
+@functools.cache
+def _chain(parents: tuple[int, ...]):
+    """Depth order of the joints, each level's slice in it, and each joint's parent's position
+    within the previous level; plus the inverse permutation."""
+    levels = tree_levels(parents)
+    order = [j for level in levels for j in level]
+    slices, local, first = [], [], 0
+    for d, level in enumerate(levels):
+        slices.append((first, first + len(level)))
+        if d > 0:
+            prev = list(levels[d - 1])
+            local.append(tuple(prev.index(parents[j]) for j in level))
+        first += len(level)
+    inverse = [order.index(j) for j in range(len(parents))]
+    return tuple(order), tuple(slices), tuple(local), tuple(inverse)
+
+
 def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tuple[int, ...]) -> tuple[Tensor, Tensor]:
     """Posed joint positions and global rotations.
 
@@ -34,28 +51,29 @@ def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tupl
     Returns:
         ``(global_rotmats (...xJx3x3), joints (...xJx3))``. The root stays at its rest position:
         ``joints[..., 0, :] == rest_joints[..., 0, :]``; rotations act about each parent joint.
+
+    The joints are processed in depth order, one level at a time: per level one gather of the
+    parents' transforms and two batched products (few, large operations: this is the hot path of
+    every optimisation stage, forward and backward).
     """
-    batch = torch.broadcast_shapes(local_rotmats.shape[:-3], rest_joints.shape[:-2])
-    J = len(parents)
-    R = local_rotmats.expand(*batch, J, 3, 3)
-    rest = rest_joints.expand(*batch, J, 3)
-    par = torch.tensor([max(p, 0) for p in parents], device=rest.device)
-    offsets = rest - rest[..., par, :]  # bone vectors in the rest pose (root: 0)
-    G = [None] * J
-    P = [None] * J
-    for level in tree_levels(tuple(parents)):
-        idx = list(level)
-        if parents[idx[0]] < 0:
-            for j in idx:
-                G[j] = R[..., j, :, :]
-                P[j] = rest[..., j, :]
-            continue
-        pidx = [parents[j] for j in idx]
-        Gp = torch.stack([G[p] for p in pidx], dim=-3)
-        Pp = torch.stack([P[p] for p in pidx], dim=-2)
-        Gl = Gp @ R[..., idx, :, :]
-        Pl = Pp + (Gp @ offsets[..., idx, :, None])[..., 0]
-        for k, j in enumerate(idx):
-            G[j] = Gl[..., k, :, :]
-            P[j] = Pl[..., k, :]
-    return torch.stack(G, dim=-3), torch.stack(P, dim=-2)
+    parents = tuple(int(p) for p in parents)
+    order, slices, local, inverse = _chain(parents)
+    dev = rest_joints.device
+    idx = lambda seq: torch.tensor(seq, device=dev)  # noqa: E731
+    par = idx([max(parents[j], 0) for j in order])
+    rest = rest_joints.index_select(-2, idx(order))
+    offsets = (rest - rest_joints.index_select(-2, par))[..., None]  # rest bone vectors, depth order
+    R = local_rotmats.index_select(-3, idx(order))
+    s0, e0 = slices[0]
+    G_levels = [R[..., s0:e0, :, :]]
+    P_levels = [rest[..., s0:e0, :].expand(*torch.broadcast_shapes(R.shape[:-3], rest.shape[:-2]), e0 - s0, 3)]
+    for (s, e), loc in zip(slices[1:], local):
+        li = idx(loc)
+        Gp = G_levels[-1].index_select(-3, li)
+        P_levels.append(P_levels[-1].index_select(-2, li) + (Gp @ offsets[..., s:e, :, :])[..., 0])
+        G_levels.append(Gp @ R[..., s:e, :, :])
+    inv = idx(inverse)
+    G = torch.cat(G_levels, dim=-3).index_select(-3, inv)
+    P = torch.cat(P_levels, dim=-2).index_select(-2, inv)
+    batch = torch.broadcast_shapes(G.shape[:-3], P.shape[:-2])
+    return G.expand(*batch, *G.shape[-3:]), P

@@ -83,3 +83,23 @@ def skew(v: Tensor) -> Tensor:
 def angle_between(R1: Tensor, R2: Tensor) -> Tensor:
     """Geodesic angle (radians, ...) between rotation matrices (...x3x3), gradient-safe at 0."""
     return roma.rotmat_geodesic_distance(R1, R2)
+
+
+def rotation_between(a: Tensor, b: Tensor) -> Tensor:
+    """The smallest rotation taking direction ``a`` to direction ``b`` (no twist about them).
+
+    ``R = I + [v]x + [v]x^2 / (1 + c)`` with ``v = a x b``, ``c = a . b`` for unit ``a, b``.
+    Undefined for opposite directions (``c = -1``); callers keep away from it.
+
+    Args:
+        a, b (...x3 tensor): directions (normalised here).
+    Returns:
+        (...x3x3 tensor) rotation with ``R a/|a| = b/|b|``.
+    """
+    a = a / a.norm(dim=-1, keepdim=True)
+    b = b / b.norm(dim=-1, keepdim=True)
+    v = torch.cross(a, b, dim=-1)
+    c = (a * b).sum(-1)[..., None, None]
+    K = skew(v)
+    eye = torch.eye(3, dtype=a.dtype, device=a.device)
+    return eye + K + (K @ K) / (1.0 + c)

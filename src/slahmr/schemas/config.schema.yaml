@@ -23,6 +23,7 @@ properties:
     type: array
     default: []
     items: {$ref: "#/$defs/dataset"}
+  body: {$ref: "#/$defs/body"}
   steps:
     type: object
     default: {}
@@ -57,6 +58,60 @@ $defs:
         type: object
         default: {}
         description: "per-dataset overrides of the `steps` section, e.g. {frames: {fps: 30}}"
+
+  body:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: the body model every step uses (docs/body_models.md)
+    properties:
+      backend:
+        enum: [anny, smplh, smpl]
+        default: anny
+        description: "anny: open, ships with the anny package (default); smplh: AMASS/HuMoR SMPL-H model.npz (16 betas, as SLAHMR); smpl: SMPL .pkl (10 betas)"
+      model_path:
+        type: [string, "null"]
+        default: null
+        description: "smplh/smpl: the model file, or a folder holding <gender>/model.npz (smplh) or SMPL_<GENDER>.pkl (smpl); never downloaded"
+      gender:
+        enum: [neutral, male, female]
+        default: neutral
+        description: which model a model_path folder provides (smplh/smpl)
+      num_betas:
+        type: [integer, "null"]
+        minimum: 1
+        default: null
+        description: shape components of smplh/smpl (null = 16 for smplh, 10 for smpl)
+      h36m_regressor:
+        type: [string, "null"]
+        default: null
+        description: optional J_regressor_h36m.npy (17, 6890) for the 14-joint evaluation protocol (smplh/smpl)
+      dtype:
+        enum: [float32, float64]
+        default: float32
+      anny:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          prior_mean:
+            type: array
+            items: {type: number, minimum: 0, maximum: 1}
+            minItems: 6
+            maxItems: 6
+            default: [0.5, 0.8, 0.35, 0.55, 0.37, 0.5]
+            description: mean phenotype (gender, age, muscle, weight, height, proportions) = shape 0
+          prior_std:
+            type: array
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 6
+            maxItems: 6
+            default: [0.29, 0.017, 0.28, 0.33, 0.078, 0.29]
+            description: phenotype change per unit of shape; shape_prior = sum(shape**2)
+          extrapolate_phenotypes:
+            type: boolean
+            default: false
+            description: extrapolate phenotypes linearly outside [0, 1] instead of clamping
 
   frame_index:
     description: a 0-based frame index (integer) or a time in seconds written as "<number>s"

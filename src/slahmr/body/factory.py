@@ -1,0 +1,49 @@
+"""``load_body_model(cfg)``: the configured backend, built once per configuration and process."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+
+from .._util import canonical_json
+from ..config import section_params
+from .base import BodyModel
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def body_params(cfg: Mapping[str, Any] | None = None) -> dict:
+    """The validated ``body`` section (defaults filled) from a whole config, the section, or None."""
+    if cfg is not None and isinstance(cfg.get("body"), Mapping):
+        cfg = cfg["body"]
+    return section_params("body", cfg or {})
+
+
+def load_body_model(cfg: Mapping[str, Any] | None = None) -> BodyModel:
+    """The body model a configuration names (``body:`` section; default anny), cached.
+
+    The same validated configuration returns the same model object, so callers must not modify
+    it in place (move a copy with ``copy.deepcopy(model).to(...)`` if needed).
+    """
+    return _load(canonical_json(body_params(cfg)))
+
+
+@functools.lru_cache(maxsize=8)
+def _load(params_json: str) -> BodyModel:
+    import json
+
+    p = json.loads(params_json)
+    dtype = DTYPES[p["dtype"]]
+    if p["backend"] == "anny":
+        from .anny_body import AnnyBody
+
+        a = p["anny"]
+        return AnnyBody(a["prior_mean"], a["prior_std"], a["extrapolate_phenotypes"], dtype=dtype)
+    from .smpl_body import SMPLBody
+
+    return SMPLBody.from_files(
+        p["model_path"], p["backend"], p["gender"], p["num_betas"], p["h36m_regressor"], dtype=dtype
+    )

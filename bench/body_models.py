@@ -6,11 +6,15 @@ on 2 threads. The SMPL-H figures use a randomly generated model file with the of
 names and sizes (timing does not depend on the values); ``smplx`` is timed on the same file.
 
     PYTHONPATH=src python bench/body_models.py [--people 4] [--frames 100] [--threads 2]
+
+On a machine shared with other jobs, set ``OMP_WAIT_POLICY=PASSIVE``: with the default policy
+torch's two intra-op threads spin and the small operations of the fast path slow down 10-30x.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -34,6 +38,15 @@ def timed(fn, min_time: float = 1.0, min_runs: int = 5) -> float:
     return 1e3 * statistics.median(times)
 
 
+def cpu_time(fn, runs: int = 30) -> float:
+    """Process CPU time of ``fn()`` in ms per call (all threads; robust to other jobs' load)."""
+    fn()
+    t = time.process_time()
+    for _ in range(runs):
+        fn()
+    return 1e3 * (time.process_time() - t) / runs
+
+
 def make_inputs(B: int, T: int, S: int, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     root = (0.3 * torch.randn(B, T, 3, generator=g)).requires_grad_()
@@ -54,6 +67,7 @@ def fwd_bwd(f, inputs):
 def bench_backend(prefix: str, model, B: int, T: int, out: dict) -> None:
     x = make_inputs(B, T, model.num_shape)
     out[f"{prefix}fast_ms"] = timed(fwd_bwd(model.joints, x))
+    out[f"{prefix}fast_cpu_ms"] = cpu_time(fwd_bwd(model.joints, x))
     out[f"{prefix}keypoints_ms"] = timed(fwd_bwd(lambda *a: model.keypoints(*a), x))
     out[f"{prefix}joints_keypoints_ms"] = timed(
         fwd_bwd(lambda *a: model.joints(*a).sum() + model.keypoints(*a).sum(), x)
@@ -74,6 +88,10 @@ def main(argv=None) -> None:
     torch.set_num_threads(args.threads)
     B, T = args.people, args.frames
     out: dict[str, float] = {"people": B, "frames": T, "threads": args.threads}
+    # other processes on the machine inflate small-op latencies (OpenMP threads spin-wait):
+    # report the load and the wait policy with the figures
+    out["loadavg_1min"] = round(os.getloadavg()[0], 2)
+    out["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY", "default")
 
     from slahmr.body.anny_body import AnnyBody
 
@@ -113,6 +131,7 @@ def main(argv=None) -> None:
             out["smplx_ms"] = timed(run_smplx, min_runs=3)
             out["smplh_fast_vs_smplx"] = out["smplx_ms"] / out["smplh_fast_ms"]
 
+    out["loadavg_1min_end"] = round(os.getloadavg()[0], 2)
     for k, v in out.items():
         print(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}")
 

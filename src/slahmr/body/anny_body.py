@@ -74,11 +74,7 @@ SMPL_TO_ANNY: dict[str, tuple[str, ...]] = {
 ANNY_TO_SMPL = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 _J = {n: i for i, n in enumerate(SMPL_JOINTS)}
 _TABLE_KEYS = ("gather", "const", "a0", "a1", "step", "last_segment", "base", "num_exposed")
-# (shoulder, elbow, wrist, direction of the T-pose arm)
-_ARMS = (
-    (_J["left_shoulder"], _J["left_elbow"], _J["left_wrist"], 1.0),
-    (_J["right_shoulder"], _J["right_elbow"], _J["right_wrist"], -1.0),
-)
+assert [_J[f"{s}_{j}"] for j in ("shoulder", "elbow", "wrist") for s in ("left", "right")] == list(range(16, 22))
 
 
 def bone_segments(bone_labels: list[str], bone_parents: list[int]) -> list[int]:
@@ -122,20 +118,26 @@ def tpose_from_apose(h: Tensor) -> tuple[Tensor, Tensor]:
         ``(H (...x22x3), A (...x22x3x3))``: T-pose joints and each joint's global rotation from the
         A-pose to the T-pose (identity except upper arms, forearms and hands).
     """
-    H = list(h.unbind(-2))
-    eye = torch.eye(3, dtype=h.dtype, device=h.device).expand(*h.shape[:-2], 3, 3)
-    A = [eye] * NUM_JOINTS
-    for sh, el, wr, sign in _ARMS:
-        e = h.new_tensor([sign, 0.0, 0.0]).expand_as(h[..., sh, :])
-        d1 = h[..., el, :] - h[..., sh, :]
-        d2 = h[..., wr, :] - h[..., el, :]
-        R1 = rotation_between(d1, e)
-        R2 = rotation_between((R1 @ d2[..., None])[..., 0], e)
-        H[el] = H[sh] + d1.norm(dim=-1, keepdim=True) * e
-        H[wr] = H[el] + d2.norm(dim=-1, keepdim=True) * e
-        A[sh] = R1
-        A[el] = A[wr] = R2 @ R1
-    return torch.stack(H, dim=-2), torch.stack(A, dim=-3)
+    # joints 16..21 are (L, R) shoulders, elbows, wrists: the last six, so two slices do both arms
+    sh, el, wr = h[..., 16:18, :], h[..., 18:20, :], h[..., 20:22, :]
+    e = h.new_tensor([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    d1, d2 = el - sh, wr - el
+    el_t = sh + d1.norm(dim=-1, keepdim=True) * e
+    wr_t = el_t + d2.norm(dim=-1, keepdim=True) * e
+    H = torch.cat([h[..., :18, :], el_t, wr_t], dim=-2)
+    R1 = rotation_between(d1, e)
+    R21 = rotation_between((R1 @ d2[..., None])[..., 0], e) @ R1
+    eye = torch.eye(3, dtype=h.dtype, device=h.device).expand(*h.shape[:-2], 16, 3, 3)
+    return H, torch.cat([eye, R1, R21, R21], dim=-3)
+
+
+def tpose_joints(h: Tensor) -> Tensor:
+    """Only the T-pose joints of :func:`tpose_from_apose` (the fast path needs no rotation)."""
+    sh, el, wr = h[..., 16:18, :], h[..., 18:20, :], h[..., 20:22, :]
+    e = h.new_tensor([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    el_t = sh + (el - sh).norm(dim=-1, keepdim=True) * e
+    wr_t = el_t + (wr - el).norm(dim=-1, keepdim=True) * e
+    return torch.cat([h[..., :18, :], el_t, wr_t], dim=-2)
 
 
 def apose_local_rotmats(R: Tensor, A: Tensor) -> Tensor:
@@ -218,7 +220,8 @@ def phenotype_coefficients(p: Tensor, tables: dict[str, Tensor], extrapolate: bo
     v = p.new_zeros(p.shape[0], n + 1)
     v[:, n] = 1.0
     v = v.scatter_add(1, lo, 1.0 - alpha).scatter_add(1, lo + 1, alpha)
-    g = v[:, tables["gather"]]  # (N, K, width)
+    gather = tables["gather"]
+    g = v.index_select(1, gather.flatten()).unflatten(1, gather.shape)  # (N, K, width)
     w = g[..., 0]
     for i in range(1, g.shape[-1]):
         w = w * g[..., i]
@@ -341,7 +344,7 @@ class AnnyBody(BodyModel):
 
     def rest_joints(self, shape: Tensor) -> Tensor:
         """The SMPL-convention (T-pose) rest joints, (...x22x3); ``[..., 0, :]`` is J0."""
-        return tpose_from_apose(self.apose_joints(shape))[0]
+        return tpose_joints(self.apose_joints(shape))
 
     # ------------------------------------------------------------------ evaluation
 

@@ -92,12 +92,11 @@ def rotation_between(a: Tensor, b: Tensor) -> Tensor:
     Undefined for opposite directions (``c = -1``); callers keep away from it.
 
     Args:
-        a, b (...x3 tensor): directions (normalised here).
+        a, b (...x3 tensor): directions (normalised here; batch shapes broadcast).
     Returns:
         (...x3x3 tensor) rotation with ``R a/|a| = b/|b|``.
     """
-    a = a / a.norm(dim=-1, keepdim=True)
-    b = b / b.norm(dim=-1, keepdim=True)
+    a, b = torch.broadcast_tensors(a / a.norm(dim=-1, keepdim=True), b / b.norm(dim=-1, keepdim=True))
     v = torch.cross(a, b, dim=-1)
     c = (a * b).sum(-1)[..., None, None]
     K = skew(v)

@@ -228,7 +228,10 @@ def test_factory_caches_per_config(files):
     a = load_body_model({"body": {"backend": "smplh", "model_path": str(path)}})
     b = load_body_model({"backend": "smplh", "model_path": str(path)})
     c = load_body_model({"backend": "smplh", "model_path": str(path), "dtype": "float64"})
-    assert a is b and c is not a and c.J_template.dtype == F64 and a.J_template.dtype == torch.float32
+    assert a.J_template.data_ptr() == b.J_template.data_ptr()  # built once, tensors shared
+    assert c.J_template.dtype == F64 and a.J_template.dtype == torch.float32
+    b.to(F64)  # Module.to works in place: only on the caller's copy
+    assert b.J_template.dtype == F64 and load_body_model({"backend": "smplh", "model_path": str(path)}).J_template.dtype == torch.float32
 
 
 def test_interface_conformance_smplh(files):

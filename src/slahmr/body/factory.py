@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 from collections.abc import Mapping
 from typing import Any
@@ -23,12 +24,21 @@ def body_params(cfg: Mapping[str, Any] | None = None) -> dict:
 
 
 def load_body_model(cfg: Mapping[str, Any] | None = None) -> BodyModel:
-    """The body model a configuration names (``body:`` section; default anny), cached.
+    """The body model a configuration names (``body:`` section; default anny), built once.
 
-    The same validated configuration returns the same model object, so callers must not modify
-    it in place (move a copy with ``copy.deepcopy(model).to(...)`` if needed).
+    Each call returns a new module object sharing the cached model's tensors, so that
+    ``load_body_model(cfg).to(dtype)`` converts only the caller's copy (``Module.to`` works in
+    place); modifying a buffer's values in place would still be seen by every caller.
     """
-    return _load(canonical_json(body_params(cfg)))
+    return _shallow_copy(_load(canonical_json(body_params(cfg))))
+
+
+def _shallow_copy(model: BodyModel) -> BodyModel:
+    out = copy.copy(model)
+    out._buffers = dict(model._buffers)
+    out._parameters = dict(model._parameters)
+    out._modules = dict(model._modules)
+    return out
 
 
 @functools.lru_cache(maxsize=8)

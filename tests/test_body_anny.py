@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from body_helpers import check_interface, random_model_arrays, smplx_model, write_smplh_npz
+from body_helpers import check_interface, random_model_arrays, smplx_model
 from slahmr.body import load_body_model
 from slahmr.body.anny_body import (
     ANNY_TO_SMPL,

@@ -71,8 +71,15 @@ def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
 
 
 def validate_config(config: Mapping[str, Any], where: str = "config") -> dict:
-    """Validate a whole configuration and return a copy with every default filled in."""
-    return _validate(dict(config), schema(), where)
+    """Validate a whole configuration and return a copy with every default filled in.
+
+    Beyond the schema: the files named in ``priors`` must exist and fit ``body.backend``.
+    """
+    out = _validate(dict(config), schema(), where)
+    from .priors.resolve import check_priors
+
+    check_priors(out.get("priors", {}), (out.get("body") or {}).get("backend", "anny"), where=f"{where}: priors")
+    return out
 
 
 def load_config(path: str | Path) -> dict:

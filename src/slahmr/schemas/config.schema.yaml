@@ -29,8 +29,38 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+  priors: {$ref: "#/$defs/priors"}
 
 $defs:
+  priors:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      The priors of the optimisation stages (docs/priors.md). Paths are relative to the working
+      directory. The official HuMoR files assume SMPL-H joints and are refused with body.backend anny.
+    properties:
+      motion:
+        type: string
+        minLength: 1
+        default: open
+        description: >
+          "open" (the project's HuMoR-architecture motion prior shipped with the package) or a path to a
+          HuMoR checkpoint: the official humor/best_model.pth or one written by slahmr train-prior
+      init_gmm:
+        type: string
+        minLength: 1
+        default: open
+        description: >
+          "open" or a path to an initial-state GMM .npz (the official init_state_prior_gmm/prior_gmm.npz, or ours)
+      pose:
+        type: string
+        minLength: 1
+        default: gmm
+        description: >
+          "gmm" (the project's pose GMM shipped with the package), a path to a vposer_v1_0 folder
+          (VPoser v1.0: *.ini and snapshots/*.pt), or a path to a pose-GMM .npz written by slahmr
+
   dataset:
     type: object
     required: [name, type]

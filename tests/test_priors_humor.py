@@ -245,6 +245,11 @@ def test_build_states_from_smpl_parameters():
     close(s.joints_vel, torch.tensor([1.0, 0, 0]).expand(T, 22, 3), 1e-9)
     close(s.root_orient_vel[:, 2], np.full(T, math.sin(0.5 / fps) * fps), 1e-9)
     close(s.pose_body, torch.eye(3).expand(T, 21, 3, 3), 0)
+    # T = 3 frames of axis-angle (T, 3) are not mistaken for one rotation matrix; flat poses work
+    s3 = build_states(trans[:3], root[:3], pose[:3].reshape(3, 63), joints[:3], fps)
+    close(s3.root_orient, rotvec_to_rotmat(root[:3]), 1e-12)
+    with pytest.raises(ValueError, match=r"joints: expected shape \(8, 22, 3\)"):
+        build_states(trans, root, pose, joints[:, :21], fps)
 
 
 # ----------------------------------------------------------------------------------- canonicalisation

@@ -65,6 +65,7 @@ def test_single_gaussian_energy_is_the_squared_whitened_norm():
 def test_same_interface_for_vposer_and_gmm(gmm_prior):
     """A tiny stage-2-like fit: data term on the decoded pose + weight x energy, same code for both."""
     vposer = VPoserPrior(fill_module(VPoserV1()).eval())
+    assert not vposer.train().vposer.bodyprior_enc_bn1.training  # stays in eval mode
     target, _ = synthetic_poses(4, seed=3)
     target = torch.tensor(target, dtype=torch.float32)
     for prior, dim in ((vposer, 32), (gmm_prior, 63)):

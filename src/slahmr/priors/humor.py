@@ -40,6 +40,7 @@ from .state import (
     pack_state,
     packed_offset,
     packed_rotate_z,
+    trans_to_joint,
     transform_state,
     unpack_state,
     world_to_aligned,
@@ -63,6 +64,7 @@ OUTPUT_DIM = sum(n for _, n in OUTPUT_LAYOUT)  # 216
 OFFICIAL_ARCH: dict[str, Any] = {"latent_size": 48, "width": 1024, "depth": 4, "decoder_depth": 3, "groups": 16, "exact_heading": False}
 OFFICIAL_NUM_PARAMS = 9_725_976
 FORMAT = "slahmr-humor"
+_ROOT = int(PACKED["start_root_orient"])
 
 
 class MLP(nn.Module):
@@ -202,7 +204,10 @@ class HumorModel(nn.Module):
             :class:`Rollout` with S steps (the first state itself is not repeated).
         """
         B, S = z.shape[:2]
+        if S < 1 or x0.batch_shape != (B,):
+            raise ValueError(f"roll_out needs x0 of batch shape (B,) and z (B, S>=1, L); got {tuple(x0.batch_shape)} and {tuple(z.shape)}")
         exact = self.exact_heading
+        r0 = _ROOT  # packed index of root_orient[0, 0]; [1, 0] is r0 + 3
         if canonicalize_input:
             x = canonicalize(x0, exact=exact)[0]
             beta0 = aligned_heading(-x0.root_orient[:, 0, 0], -x0.root_orient[:, 1, 0], exact)
@@ -222,7 +227,7 @@ class HumorModel(nn.Module):
             ys.append(y)
             logits.append(c)
             if t + 1 < S:  # re-express y in its own aligned frame F_t
-                phi = aligned_heading(-y[:, 6], -y[:, 9], exact)
+                phi = aligned_heading(-y[:, r0], -y[:, r0 + 3], exact)
                 phis.append(phi)
                 xp = packed_rotate_z(y + packed_offset(-y[:, :2], t2j), torch.cos(phi), torch.sin(phi)) - off_j
         Y = torch.stack(ys, 1)  # (B, S, 339), step t in F_{t-1}
@@ -252,8 +257,7 @@ class HumorModel(nn.Module):
             raise ValueError("latent inference needs at least 2 frames")
         first = states.index(slice(None), 0)
         R, t = world_to_aligned(states.root_orient[:, :-1], states.trans[:, :-1], self.exact_heading)
-        t2j = (first.trans[:, :2] - first.joints[:, 0, :2])
-        t2j = torch.cat([t2j, torch.zeros_like(t2j[:, :1])], -1)[:, None]
+        t2j = trans_to_joint(first)[:, None]
         prev = transform_state(states.index(slice(None), slice(None, -1)), R, t, t2j)
         nxt = transform_state(states.index(slice(None), slice(1, None)), R, t, t2j)
         xp, xn = pack_state(prev), pack_state(nxt)

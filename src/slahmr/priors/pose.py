@@ -47,6 +47,10 @@ class PosePrior(nn.Module, ABC):
     kind: str = "base"
     dim: int
 
+    def train(self, mode: bool = True) -> "PosePrior":
+        """Always eval mode (VPoser's batch norms must use their running statistics)."""
+        return super().train(False)
+
     @abstractmethod
     def encode(self, pose_body: Tensor) -> Tensor:
         """The variable that represents a pose: (..., 21, 3) axis-angle -> (..., dim)."""

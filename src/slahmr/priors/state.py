@@ -149,13 +149,17 @@ def build_states(
     Returns:
         MotionState with batch shape (..., T).
     """
-    T = trans.shape[-2]
-    if root_orient.shape[-1] == 3 and root_orient.shape[-2:] != (3, 3):
+    lead = trans.shape[:-1]  # (..., T); the representation follows from the number of dims
+    if root_orient.dim() == trans.dim():
         root_orient = rotvec_to_rotmat(root_orient)
-    if pose_body.shape[-2:] != (3, 3):
-        pose_body = rotvec_to_rotmat(pose_body.reshape(*pose_body.shape[:-1], -1, 3) if pose_body.shape[-1] == 63 else pose_body)
-    if pose_body.shape[-3] != NUM_BODY_JOINTS or joints.shape[-2:] != (NUM_JOINTS, 3) or joints.shape[-3] != T:
-        raise ValueError(f"expected pose_body (...,{T},21,·) and joints (...,{T},22,3); got {tuple(pose_body.shape)}, {tuple(joints.shape)}")
+    if pose_body.dim() == trans.dim():  # (..., T, 63)
+        pose_body = pose_body.reshape(*lead, NUM_BODY_JOINTS, 3)
+    if pose_body.dim() == trans.dim() + 1:
+        pose_body = rotvec_to_rotmat(pose_body)
+    shapes = {"root_orient": (root_orient, (3, 3)), "pose_body": (pose_body, (NUM_BODY_JOINTS, 3, 3)), "joints": (joints, (NUM_JOINTS, 3))}
+    for name, (v, event) in shapes.items():
+        if tuple(v.shape) != (*lead, *event):
+            raise ValueError(f"{name}: expected shape {(*lead, *event)} (after conversion) for trans {tuple(trans.shape)}, got {tuple(v.shape)}")
     return MotionState(
         trans=trans,
         trans_vel=linear_velocity(trans, fps, dim=-2),

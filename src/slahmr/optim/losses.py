@@ -74,3 +74,51 @@ def masked_sum(values: Tensor, mask: Tensor) -> Tensor:
     while m.dim() < values.dim():
         m = m[..., None]
     return (values * m).sum()
+
+
+# ---- stage 3 (motion prior) terms; reference §2.4 -------------------------------------------
+
+
+def joint_consistency(joints_model: Tensor, joints_prior: Tensor, mask: Tensor) -> Tensor:
+    """``0.5 sum ||J_body - J_prior||^2``: body-model joints vs the motion prior's regressed joints.
+
+    Args:
+        joints_model, joints_prior (BxTxJx3); mask (BxT).
+    """
+    d = joints_model - joints_prior
+    return 0.5 * masked_sum((d * d).sum((-1, -2)), mask)
+
+
+def bone_length(joints: Tensor, parents: tuple[int, ...], mask: Tensor) -> Tensor:
+    """``0.5 sum_t (l_{t+1} - l_t)^2`` over the bones (child, parent) of consecutive masked frames.
+
+    Args:
+        joints (BxTxJx3); parents (J,) with -1 for the root; mask (BxT).
+    """
+    child = [j for j, p in enumerate(parents) if p >= 0]
+    par = [parents[j] for j in child]
+    lengths = (joints[..., child, :] - joints[..., par, :]).norm(dim=-1)  # (B,T,J-1)
+    pair = mask[:, 1:] & mask[:, :-1]
+    d = lengths[:, 1:] - lengths[:, :-1]
+    return 0.5 * masked_sum((d * d).sum(-1), pair)
+
+
+def contact_velocity(joints: Tensor, contacts: Tensor, mask: Tensor) -> Tensor:
+    """``0.5 sum c_{t,j} ||J_{t,j} - J_{t-1,j}||^2``: joints in contact do not slide.
+
+    Args:
+        joints (BxTxJx3); contacts (BxTxJ) in [0, 1] (probability of contact at frame t);
+        mask (BxT): frames t (and t-1) that count.
+    """
+    pair = (mask[:, 1:] & mask[:, :-1]).to(joints.dtype)
+    d = joints[:, 1:] - joints[:, :-1]
+    return 0.5 * (pair[..., None] * contacts[:, 1:] * (d * d).sum(-1)).sum()
+
+
+def contact_height(heights: Tensor, contacts: Tensor, mask: Tensor, threshold: float = 0.08) -> Tensor:
+    """``sum c_{t,j} relu(|h_{t,j}| - threshold)``: joints in contact lie on the floor.
+
+    Args:
+        heights (BxTxJ): signed joint heights above the floor (metres); contacts (BxTxJ); mask (BxT).
+    """
+    return masked_sum((contacts * torch.relu(heights.abs() - threshold)).sum(-1), mask)

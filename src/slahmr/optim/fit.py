@@ -31,10 +31,13 @@ def _setup(params: Mapping[str, Any], seed: int) -> torch.dtype:
 def load_models(body_cfg: Mapping[str, Any] | None, priors_cfg: Mapping[str, Any] | None, dtype: torch.dtype):
     """The configured body model and pose prior (defaults: anny and the open pose GMM)."""
     from ..body import load_body_model
-    from ..priors import load_pose_prior
+    from ..config import section_params
+    from ..priors.resolve import check_priors, load_pose_prior
 
     body = load_body_model(body_cfg or {}).to(dtype)
-    prior = load_pose_prior(priors_cfg or {}, body_cfg or {}, dtype=dtype)
+    priors = section_params("priors", priors_cfg or {})
+    check_priors(priors, body.name)
+    prior = load_pose_prior(priors["pose"]).to(dtype)
     return body, prior
 
 
@@ -91,7 +94,7 @@ def run_fit(
     joints = world_joints(body, result)
     data = stage_data(chunk, result, joints)
     data.update({k: v.detach().numpy() for k, v in extra.items()})
-    attrs = stage_attrs(stage, chunk, result.run, opt_scale, getattr(body, "name", "?"), getattr(prior, "name", "?"), flags)
+    attrs = stage_attrs(stage, chunk, result.run, opt_scale, getattr(body, "name", "?"), getattr(prior, "kind", "?"), flags)
     art = write_stage(out, stage, data, attrs, record, inputs)
     log.info(
         "%s: stage %d, %d steps, %d evaluations, %.1f s, alpha=%.4f%s",

@@ -239,7 +239,7 @@ $defs:
     description: the optimisation stages (paper section 3; official weights and schedules by default)
     properties:
       dtype: {enum: [float32, float64], default: float32}
-      threads: {type: integer, minimum: 1, default: 2, description: torch threads of one fit job}
+      threads: {type: integer, minimum: 1, default: 1, description: "torch threads of one fit job (1: intra-op threading only slows these small operations; Snakemake runs chunks in parallel instead)"}
       min_track_frames:
         type: integer
         minimum: 0

@@ -1,0 +1,1 @@
+"""Synthetic data: rendered demo sequences with ground truth, and array-level fitting problems."""

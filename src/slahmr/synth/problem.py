@@ -1,0 +1,204 @@
+"""Array-level synthetic fitting problems with a known answer (no rendering).
+
+For benchmarks and tests of the optimisation stages: ``B`` people walking (or standing) on a
+floor, a moving camera, and what a tracker and a 2D detector would report, with realistic noise:
+
+* 2D keypoints: the body model's COCO-17 keypoints projected, plus pixel noise, confidences,
+  random dropouts and truncation at the image border; people enter and leave the view;
+* tracker initialisation: camera-frame root orientation and pose with rotation noise, and a
+  camera-frame translation whose depth error is correlated over a track (scale/depth ambiguity);
+* SfM cameras: the true cameras re-expressed in the first camera's frame and divided by an
+  arbitrary scale (``true_alpha`` metres per SfM unit), with a small rotation noise.
+
+The ground truth is returned in the same (first-camera, metric) world, so W-MPJPE-style metrics
+can be computed directly, and ``true_alpha`` is the scale the fits should find.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..body.base import BodyModel
+from ..geometry import project, rotmat_to_rotvec, rotvec_to_rotmat, transform_points
+from ..optim.scene import Chunk
+
+SMPL_TO_ZUP = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # SMPL y-up -> world z-up
+
+
+@dataclass
+class Problem:
+    chunk: Chunk  # what the fits see
+    joints: Tensor  # (B,T,22,3) true joints, first-camera world, metres
+    mask: Tensor  # (B,T) bool, frames with ground truth (the person's visible span)
+    true_alpha: float  # metres per SfM unit
+    root_orient: Tensor  # (B,T,3) true, first-camera world
+    trans: Tensor  # (B,T,3)
+    pose_body: Tensor  # (B,T,21,3)
+
+
+def _gait(T: int, fps: float, speed: float, phase: float, g: torch.Generator) -> Tensor:
+    """A procedural walking pose (T,21,3): hips, knees, ankles and arms swing with the stride."""
+    t = torch.arange(T, dtype=torch.float64) / fps
+    freq = 0.9 + 0.6 * speed  # strides per second
+    w = 2 * math.pi * freq * t + phase
+    amp = 0.15 + 0.25 * min(speed, 1.5) if speed > 0 else 0.0  # standing people do not swing
+    pose = torch.zeros(T, 21, 3, dtype=torch.float64)
+    # joints 1..21 -> rows 0..20: hips 0/1, knees 3/4, ankles 6/7, shoulders 15/16, elbows 17/18
+    pose[:, 0, 0] = -amp * torch.sin(w)  # left hip flexion (negative x = forward in SMPL)
+    pose[:, 1, 0] = amp * torch.sin(w)
+    pose[:, 3, 0] = amp * (1 + torch.cos(w)).clamp(min=0) * 0.8  # knees bend backwards (+x)
+    pose[:, 4, 0] = amp * (1 - torch.cos(w)).clamp(min=0) * 0.8
+    pose[:, 6, 0] = -0.1 * torch.sin(w)
+    pose[:, 7, 0] = 0.1 * torch.sin(w)
+    pose[:, 15, 2] = -1.2  # arms down from the T-pose
+    pose[:, 16, 2] = 1.2
+    pose[:, 15, 0] = 0.5 * amp * torch.sin(w)
+    pose[:, 16, 0] = -0.5 * amp * torch.sin(w)
+    pose[:, 17, 1] = -0.3
+    pose[:, 18, 1] = 0.3
+    pose += 0.03 * torch.randn(1, 21, 3, generator=g, dtype=torch.float64)  # personal style
+    return pose
+
+
+def _look_at(C: Tensor, target: Tensor) -> Tensor:
+    """World-to-camera rotations (T,3,3) of cameras at C looking at target (z-up world, OpenCV axes)."""
+    z = torch.nn.functional.normalize(target - C, dim=-1)
+    up = torch.tensor([0.0, 0.0, 1.0], dtype=C.dtype).expand_as(z)
+    x = torch.nn.functional.normalize(torch.linalg.cross(z, up), dim=-1)  # right
+    y = torch.linalg.cross(z, x)  # down
+    return torch.stack([x, y, z], dim=-2)
+
+
+def make_problem(
+    body: BodyModel,
+    people: int = 4,
+    frames: int = 100,
+    fps: float = 30.0,
+    seed: int = 0,
+    camera: str = "walk",
+    true_alpha: float = 2.5,
+    kp_noise_px: float = 3.0,
+    dropout: float = 0.05,
+    init_rot_noise: float = 0.08,
+    init_pose_noise: float = 0.12,
+    depth_noise: float = 0.12,
+    width: int = 640,
+    height: int = 480,
+    focal: float = 500.0,
+    dtype: torch.dtype = torch.float32,
+) -> Problem:
+    """A seeded synthetic problem (see the module docstring). ``camera``: walk | pan | static."""
+    g = torch.Generator().manual_seed(seed)
+    B, T = people, frames
+    D = torch.float64
+    body64 = copy.deepcopy(body).to(D)
+    shape = 0.5 * torch.randn(B, body.num_shape, generator=g, dtype=D)
+    # people: start on a 4 m x 4 m patch 4-8 m ahead of the camera's start, various headings and speeds
+    speeds = torch.tensor([0.0, 0.8, 1.2, 1.0, 0.6, 1.4][:B] if B <= 6 else [1.0] * B, dtype=D)
+    heading = 2 * math.pi * torch.rand(B, generator=g, dtype=D)
+    start = torch.stack([torch.rand(B, generator=g, dtype=D) * 4 - 2, 4 + torch.rand(B, generator=g, dtype=D) * 4], -1)
+    pose = torch.stack([_gait(T, fps, float(speeds[b]), float(2 * math.pi * torch.rand(1, generator=g)), g) for b in range(B)])
+    t = torch.arange(T, dtype=D) / fps
+    turn = 0.3 * torch.randn(B, 1, generator=g, dtype=D) * t  # slow turns
+    yaw = heading[:, None] + turn
+    dirs = torch.stack([-torch.sin(yaw), torch.cos(yaw)], -1)  # walking direction on the floor
+    step = speeds[:, None, None] * dirs / fps
+    xy = start[:, None] + torch.cumsum(step, dim=1) - step[:, :1]
+    # root orientation: SMPL faces +z; in the z-up world it should face the walking direction
+    Rz = rotvec_to_rotmat(torch.stack([torch.zeros_like(yaw), torch.zeros_like(yaw), yaw], -1))
+    R_root = Rz @ rotvec_to_rotmat(torch.tensor([math.pi / 2, 0.0, 0.0], dtype=D))  # SMPL y-up -> z-up, facing +y
+    root = rotmat_to_rotvec(R_root)
+    trans = torch.cat([xy, torch.zeros(B, T, 1, dtype=D)], -1)
+    with torch.no_grad():
+        J = body64.joints(root, pose, trans, shape[:, None])
+        lowest = J[..., [7, 8, 10, 11], 2].amin(dim=(-1, -2))  # feet on the floor at z = 0
+        trans[..., 2] -= lowest[:, None]
+        J = body64.joints(root, pose, trans, shape[:, None])
+        kp_w = body64.keypoints(root, pose, trans, shape[:, None])
+
+    # camera: 1.6 m high, walks toward the group (walk), pans in place (pan), or stands (static)
+    centre = J[:, :, 0].mean(0)  # (T,3) group centre
+    if camera == "walk":
+        C = torch.stack([0.5 * torch.sin(0.8 * t), 0.9 * t, 1.6 + 0.02 * torch.sin(2 * math.pi * 1.8 * t)], -1)
+    elif camera in ("pan", "static"):
+        C = torch.tensor([0.0, 0.0, 1.6], dtype=D).expand(T, 3)
+    else:
+        raise ValueError(f"camera {camera!r}: walk | pan | static")
+    target = centre if camera != "static" else centre[:1].expand(T, 3)
+    R = _look_at(C, target)
+    tw = -(R @ C[..., None])[..., 0]
+    K = torch.tensor([focal, focal, width / 2, height / 2], dtype=D).expand(T, 4)
+
+    # observations
+    kp_c = transform_points(R, tw, kp_w)
+    uv = project(kp_c, K)
+    inside = (uv[..., 0] >= 0) & (uv[..., 0] < width) & (uv[..., 1] >= 0) & (uv[..., 1] < height) & (kp_c[..., 2] > 0.5)
+    conf = (0.85 + 0.1 * torch.rand(B, T, 17, generator=g, dtype=D)) * inside
+    conf[torch.rand(B, T, 17, generator=g, dtype=D) < dropout] = 0.0
+    obs = torch.cat([uv + kp_noise_px * torch.randn(uv.shape, generator=g, dtype=D), conf[..., None]], -1) * (conf[..., None] > 0)
+    # people enter and leave: each visible on a window covering at least 60 % of the chunk
+    vis_frames = (conf > 0).sum(-1) >= 6
+    win = torch.zeros(B, T, dtype=torch.bool)
+    for b in range(B):
+        a = int(torch.randint(0, max(1, int(0.2 * T)), (1,), generator=g)) if b % 2 else 0
+        e = T - (int(torch.randint(0, max(1, int(0.2 * T)), (1,), generator=g)) if b % 3 == 1 else 0)
+        win[b, a:e] = True
+    detected = vis_frames & win
+    obs[~detected] = 0.0
+    vis = torch.full((B, T), -1, dtype=torch.int8)
+    for b in range(B):
+        idx = torch.nonzero(detected[b]).flatten()
+        if idx.numel():
+            vis[b, idx[0] : idx[-1] + 1] = 0
+            vis[b, detected[b]] = 1
+
+    # tracker initialisation (camera frame), noisy
+    R_cam_root = R[None] @ R_root
+    noise = rotvec_to_rotmat(init_rot_noise * torch.randn(B, T, 3, generator=g, dtype=D))
+    cam_root = rotmat_to_rotvec(noise @ R_cam_root)
+    cam_pose = pose + init_pose_noise * torch.randn(pose.shape, generator=g, dtype=D)
+    J0 = body64.rest_joints(torch.zeros_like(shape))[:, 0]  # the tracker assumes the mean shape
+    pelvis_c = transform_points(R, tw, J[:, :, 0:1])[:, :, 0]
+    depth_scale = 1 + depth_noise * (torch.randn(B, 1, 1, generator=g, dtype=D) + 0.3 * torch.randn(B, T, 1, generator=g, dtype=D))
+    cam_trans = pelvis_c * depth_scale - J0[:, None]
+
+    # SfM cameras: the first camera's frame, arbitrary scale, slight rotation noise
+    R0, t0 = R[0], tw[0]
+    R_rel = R @ R0.T
+    t_rel = tw - (R_rel @ t0[..., None])[..., 0]
+    R_sfm = rotvec_to_rotmat(0.002 * torch.randn(T, 3, generator=g, dtype=D)) @ R_rel
+    R_sfm[0] = torch.eye(3, dtype=D)
+    to_cam0 = lambda x: torch.einsum("ij,...j->...i", R0, x) + t0  # noqa: E731
+
+    def f(x):
+        return x.to(dtype)
+
+    chunk = Chunk(
+        track_ids=[f"{b + 1:03d}" for b in range(B)],
+        frame_index=np.arange(T),
+        vis=vis,
+        keypoints=f(obs),
+        cam_R=f(R_sfm),
+        cam_t=f(t_rel / true_alpha),
+        intrins=f(K.clone()),
+        opt_scale=camera == "walk",
+        cam_root_orient=f(cam_root),
+        cam_pose_body=f(cam_pose),
+        cam_trans=f(cam_trans),
+        fps=fps,
+        width=width,
+        height=height,
+        camera_method="synthetic",
+    )
+    root_c0 = rotmat_to_rotvec(R0 @ R_root)
+    J_c0 = to_cam0(J)
+    # trans in the first-camera world: pelvis' = R0 (J0s + trans) + t0 = J0s + trans'
+    J0s = body64.rest_joints(shape)[:, 0]
+    trans_c0 = to_cam0(trans + J0s[:, None]) - J0s[:, None]
+    return Problem(chunk, f(J_c0), vis >= 0, true_alpha, f(root_c0), f(trans_c0), f(pose))

@@ -139,3 +139,43 @@ def test_docs_are_generated_from_the_schemas():
             assert f"## `{step}.h5`" in text
     doc = (REPO / "docs" / "artifacts.md").read_text()
     assert doc == text, "docs/artifacts.md is stale: run `slahmr schema --markdown > docs/artifacts.md`"
+
+
+GROUPS = artifacts.register(
+    Schema(
+        step="_groups",
+        version=1,
+        doc="test-only schema with one group per clip",
+        dims={"N": "clips", "T": "frames of one clip"},
+        fields=(
+            Field("index/name", "str", ("N",), "clip names"),
+            Field("clips/*/x", "float32", ("T", 3), "per-clip positions"),
+            Field("clips/*/mask", "bool", ("T",), "per-clip mask"),
+            Field("clips/*/note", "int64", ("T",), "optional member", optional=True),
+        ),
+    )
+)
+
+
+def _groups(**over):
+    d = {
+        "index/name": ["a", "b"],
+        "clips/a/x": np.zeros((4, 3)),
+        "clips/a/mask": np.ones(4, bool),
+        "clips/b/x": np.zeros((7, 3)),
+        "clips/b/mask": np.ones(7, bool),
+    }
+    d.update(over)
+    return {k: v for k, v in d.items() if v is not None}
+
+
+def test_group_patterns_have_per_group_dims(tmp_path):
+    art = artifacts.read(artifacts.write(tmp_path / "g.h5", "_groups", _groups()), "_groups")
+    assert art["clips/b/x"].shape == (7, 3) and art.dims == {"N": 2}  # T is per clip, not global
+    assert set(art.group("clips/a")) == {"x", "mask"}
+    with pytest.raises(ArtifactError, match=r"'clips/b/mask': expected shape \(T\) with T=7"):
+        artifacts.write(tmp_path / "g.h5", "_groups", _groups(**{"clips/b/mask": np.ones(6, bool)}))
+    with pytest.raises(ArtifactError, match=r"group 'clips/b' lacks dataset 'mask'"):
+        artifacts.write(tmp_path / "g.h5", "_groups", _groups(**{"clips/b/mask": None}))
+    with pytest.raises(ArtifactError, match=r"'clips/a/b/x' is not part of the _groups schema"):
+        artifacts.write(tmp_path / "g.h5", "_groups", _groups(**{"clips/a/b/x": np.zeros((4, 3))}))  # * is one segment

@@ -45,8 +45,11 @@ Dim = int | str | None  # fixed size, named size shared across the file, or any 
 class Field:
     """One dataset of an artifact.
 
-    ``name`` may contain ``/`` (a group path) and may end in ``/*`` for a group holding any number
-    of datasets that all follow this spec (e.g. per-term loss curves).
+    ``name`` may contain ``/`` (a group path) and ``*`` for any one path segment: ``losses/*`` is
+    a group holding any number of datasets that all follow this spec (e.g. per-term loss curves);
+    ``clips/*/trans`` is a member of every group under ``clips/`` (one group per clip). Named
+    dimensions of a member of such a group are checked **per group** (each clip has its own ``T``);
+    a non-optional member must exist in every group of its pattern.
     """
 
     name: str
@@ -60,7 +63,21 @@ class Field:
 
     @property
     def is_pattern(self) -> bool:
-        return self.name.endswith("/*")
+        return "*" in self.name
+
+    @property
+    def group(self) -> str | None:
+        """``clips/*`` for ``clips/*/trans``: the group pattern whose instances hold this member."""
+        parts = self.name.split("/")
+        stars = [i for i, p in enumerate(parts[:-1]) if "*" in p]
+        return "/".join(parts[: stars[-1] + 1]) if stars else None
+
+    def matches(self, name: str) -> bool:
+        """Whether a dataset path fits this field (``*`` matches within one path segment)."""
+        if not self.is_pattern:
+            return name == self.name
+        a, b = self.name.split("/"), name.split("/")
+        return len(a) == len(b) and all(fnmatch.fnmatchcase(y, x) for x, y in zip(a, b))
 
 
 @dataclass(frozen=True)
@@ -85,7 +102,7 @@ class Schema:
 
     def field(self, name: str) -> Field:
         for f in self.fields:
-            if f.name == name or (f.is_pattern and fnmatch.fnmatch(name, f.name)):
+            if f.matches(name):
                 return f
         raise KeyError(name)
 
@@ -243,6 +260,63 @@ CAMERAS = register(
 
 CAMERA_STATUS = {0: "registered", 1: "interpolated", 2: "rotation_only", 3: "static", 4: "low_confidence"}
 
+MOCAP = register(
+    Schema(
+        step="mocap",
+        version=1,
+        doc="A clip store: motion-capture clips retargeted to the body model (`slahmr mocap import`). "
+        "One group per clip under `clips/`; the `index/` table has one row per clip, in the order of `index/name`. "
+        "World frame: z up, metres, the floor at z = 0 (estimated from the lowest foot contacts). Every "
+        "clip keeps its source file and licence.",
+        dims={
+            "N": "clips in the store",
+            "T": "frames of one clip (per group)",
+            "S": "shape parameters of the body model",
+        },
+        fields=(
+            Field("index/name", "str", ("N",), "clip name = its group under `clips/` (the source file's stem)"),
+            Field("index/source", "str", ("N",), "source file the clip was read from"),
+            Field("index/source_set", "str", ("N",), "source set: bandai-namco | cmu | amass | a user joint map's name"),
+            Field("index/licence", "str", ("N",), "licence of the source data (derived clips keep it)"),
+            Field("index/content", "str", ("N",), "content label where the source has one (Bandai-Namco: walk, run, ...), else ''"),
+            Field("index/style", "str", ("N",), "style label where the source has one (Bandai-Namco: normal, happy, ...), else ''"),
+            Field("index/fps", "float64", ("N",), "frame rate of the stored clip", unit="1/s"),
+            Field("index/source_fps", "float64", ("N",), "frame rate of the source file", unit="1/s"),
+            Field("index/frames", "int64", ("N",), "frames of the stored clip"),
+            Field("index/dropped_first_frame", "bool", ("N",), "a synthetic rest frame (CMU T-pose) was dropped"),
+            Field("index/floor_shift", "float64", ("N",), "height subtracted to put the floor at z = 0", unit="m"),
+            Field("index/mean_err_mm", "float64", ("N",), "retargeting error: mean joint distance over the direct joints and frames", unit="mm"),
+            Field("index/max_err_mm", "float64", ("N",), "retargeting error: largest joint distance over the direct joints and frames", unit="mm"),
+            Field("index/spine_err_mm", "float64", ("N",), "mean distance to the spine targets (pelvis, spine1-3)", unit="mm", allow_nan=True),
+            Field("clips/*/root_orient", "float32", ("T", 3), "root orientation, axis-angle (model frame -> world)", unit="rad", frame="world (z up)"),
+            Field("clips/*/pose_body", "float32", ("T", 21, 3), "body joint rotations 1..21 (SMPL order), axis-angle", unit="rad"),
+            Field("clips/*/trans", "float32", ("T", 3), "root translation (pelvis at J0(shape) + trans)", unit="m", frame="world (z up)"),
+            Field("clips/*/shape", "float32", ("S",), "the clip's body shape (fitted to the source bone lengths)"),
+            Field("clips/*/joints", "float32", ("T", 22, 3), "the body model's joints", unit="m", frame="world (z up)"),
+            Field(
+                "clips/*/source_joints",
+                "float32",
+                ("T", 22, 3),
+                "the retargeting targets: source joints mapped to SMPL order (NaN for free joints)",
+                unit="m",
+                frame="world (z up)",
+                allow_nan=True,
+            ),
+            Field("clips/*/joint_kind", "int8", (22,), "per SMPL joint: 0 free (no target), 1 direct source joint, 2 spine target"),
+            Field("clips/*/err_mm", "float32", ("T", 22), "joint position error against the targets (NaN for free joints)", unit="mm", allow_nan=True),
+            Field("clips/*/contacts", "bool", ("T", 22), "contact labels from height above the floor and speed (HuMoR's contact joints)"),
+        ),
+        attrs=(
+            Attr("fps", "float", "target frame rate of the import", unit="1/s"),
+            Attr("body_model", "str", "name of the body model backend the clips were fitted with"),
+            Attr("licence", "str", "licences of the data in this file (one per source set, '; '-separated)"),
+            Attr("attribution", "str", "attribution texts of the source sets, one per line"),
+            Attr("source_sets", "json", "source set name -> {licence, attribution, clips}"),
+            Attr("joint_kind_names", "json", "joint_kind code -> name"),
+        ),
+    )
+)
+
 
 # --------------------------------------------------------------------------------------------
 # Mechanism
@@ -338,23 +412,36 @@ def _check_attr(where: str, a: Attr, value: Any) -> Any:
 def _validate(where: str, schema: Schema, data: Mapping[str, Any], attrs: Mapping[str, Any]):
     """Check datasets and attributes against ``schema``; return (coerced data, coerced attrs, dims)."""
     dims: dict[str, int] = {}
+    group_dims: dict[str, dict[str, int]] = {}  # per group instance ("clips/walk_001")
     out: dict[str, np.ndarray] = {}
     for name in data:
         try:
             schema.field(name)
         except KeyError:
             raise ArtifactError(f"{where}: dataset {name!r} is not part of the {schema.step} schema v{schema.version}") from None
+    instances: dict[str, set[str]] = {}  # group pattern -> instance paths present
     for f in schema.fields:
-        names = [n for n in data if fnmatch.fnmatch(n, f.name)] if f.is_pattern else ([f.name] if f.name in data else [])
+        if f.group is not None:
+            depth = f.group.count("/") + 1
+            instances.setdefault(f.group, set()).update("/".join(n.split("/")[:depth]) for n in data if f.matches(n))
+    for f in schema.fields:
+        names = [n for n in data if f.matches(n)]
         if not names and not f.optional and not f.is_pattern:
             raise ArtifactError(f"{where}: missing dataset {f.name!r} ({f.dtype} {_fmt_shape(f.shape)}: {f.doc})")
+        member = f.name[len(f.group) + 1 :] if f.group is not None else ""
+        if f.group is not None and not f.optional and "*" not in member:
+            have = {n[: len(n) - len(member) - 1] for n in names}
+            lacking = sorted(instances[f.group] - have)
+            if lacking:
+                raise ArtifactError(f"{where}: group {lacking[0]!r} lacks dataset {member!r} ({f.dtype} {_fmt_shape(f.shape)}: {f.doc})")
         for n in names:
             w = f"{where}: dataset {n!r}"
             try:
                 arr = _coerce(f, data[n])
             except (TypeError, ValueError) as e:
                 raise ArtifactError(f"{w}: expected {f.dtype} {_fmt_shape(f.shape)}: {e}") from None
-            _check_shape(w, f, arr.shape, dims)
+            scope = dims if f.group is None else group_dims.setdefault("/".join(n.split("/")[: f.group.count("/") + 1]), {})
+            _check_shape(w, f, arr.shape, scope)
             if arr.dtype.kind == "f" and not f.allow_nan and not np.isfinite(arr).all():
                 bad = np.argwhere(~np.isfinite(arr))[0]
                 raise ArtifactError(f"{w}: non-finite value at index {tuple(int(i) for i in bad)} (NaN/inf not allowed)")
@@ -546,6 +633,9 @@ def markdown() -> str:
         "- pixels are those of the **extracted** frames (`frames.h5` `scale` relates them to the source);",
         "- rotations are **axis-angle** (radians) unless the shape ends in (3, 3);",
         "- joints are the 22 SMPL body joints in SMPL order; keypoints are COCO-17.",
+        "",
+        "A `*` in a dataset name stands for any one path segment (`clips/*/trans`: one group per clip);",
+        "named dimensions of the members of such a group are per group.",
         "",
         "Every file also carries these provenance attributes:",
         "",

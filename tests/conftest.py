@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+SHARED = Path(os.environ.get("SLAHMR_SHARED", REPO.parent / "shared"))  # override for checkouts elsewhere
 
 
 def make_frame(i: int, w: int = 160, h: int = 120) -> np.ndarray:

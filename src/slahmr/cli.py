@@ -19,6 +19,7 @@ from . import SlahmrError, __version__
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
 }

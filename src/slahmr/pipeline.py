@@ -19,7 +19,7 @@ from typing import Any
 
 from . import ConfigError
 from ._util import canonical_json
-from .config import dataset_step_params, validate_config
+from .config import dataset_step_params, step_params, validate_config
 from .datasets import Adapter, Sequence, get_adapter
 
 PER_SEQUENCE_STEPS = ("frames",)
@@ -95,3 +95,7 @@ class Plan:
     def params_json(self, step: str, dataset: str, seq: str | None = None) -> str:
         """Canonical JSON of :meth:`params`; a Snakemake param, so a change reruns the step."""
         return canonical_json(self.params(step, dataset, seq))
+
+    def global_params_json(self, step: str) -> str:
+        """Canonical JSON of a step that runs outside the datasets (``mocap``): its ``steps.<step>``."""
+        return canonical_json(step_params(step, self.config.get("steps", {}).get(step, {})))

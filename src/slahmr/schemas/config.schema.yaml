@@ -29,6 +29,24 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+      mocap: {$ref: "#/$defs/mocap"}
+  mocap:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      Motion-capture clip stores (an offline target, `snakemake mocap_all`; not part of the
+      default run). One store per source set: {store_dir}/{name}.h5.
+    properties:
+      sources:
+        type: object
+        default: {}
+        additionalProperties: {type: string}
+        description: "source set name -> BVH file or folder (searched recursively) or AMASS .npz, e.g. {cmu: ../shared/mocap/cmu}"
+      store_dir:
+        type: [string, "null"]
+        default: null
+        description: folder of the clip stores; null means {work_dir}/mocap
 
 $defs:
   dataset:
@@ -100,3 +118,58 @@ $defs:
         minimum: 50
         maximum: 100
         default: 95
+
+  mocap:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: retargeting of motion capture to the body model (`slahmr mocap import`, docs/mocap.md)
+    properties:
+      body_model:
+        type: string
+        default: anny
+        description: body-model backend the clips are fitted with (anny | smplh | module:Class)
+      fps:
+        type: number
+        exclusiveMinimum: 0
+        default: 30
+        description: frame rate of the stored clips (slerp of local rotations, linear translations)
+      spine_weight:
+        type: number
+        minimum: 0
+        default: 0.5
+        description: IK weight of the pelvis/spine targets placed on the source spine (direct joints weigh 1)
+      ik_iters:
+        type: integer
+        minimum: 0
+        default: 10
+        description: Gauss-Newton iterations per frame (it also stops when no frame improves by 1e-4)
+      refine_shape:
+        type: boolean
+        default: true
+        description: after the bone-length shape fit, refit the shape to all joint errors and solve the poses again
+      shape_prior_weight:
+        type: number
+        minimum: 0
+        default: 1.0e-5
+        description: weight of the body model's shape prior against squared errors in cm^2
+      floor_speed_mps:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.2
+        description: a foot joint slower than this counts for the floor estimate
+      contact_speed_mps:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.2
+        description: contact labels need a joint slower than this
+      contact_margin_m:
+        type: number
+        minimum: 0
+        default: 0.05
+        description: ankles and toe bases are in contact up to this far above their standing height over the floor
+      contact_height_m:
+        type: number
+        minimum: 0
+        default: 0.1
+        description: pelvis, knees and wrists are in contact below this height above the floor

@@ -1,0 +1,378 @@
+"""Batched inverse kinematics of a body model to 3D joint targets, and the shape fit.
+
+The body model's joints are forward kinematics of its shape-dependent rest joints
+(:func:`slahmr.body.kinematics.forward_kinematics`, the protocol of
+:class:`~slahmr.body.base.BodyModel`), so the solver works on ``model.rest_joints(shape)`` and
+that FK, vectorised over all frames:
+
+1. **shape**: one shape per clip, fitted (L-BFGS) so that the rest skeleton's distances between
+   directly mapped joints match the medians of the source's distances, plus the shape prior;
+2. **closed-form initialisation**, joint by joint down the tree, every frame at once: the root
+   by a weighted rigid alignment (Umeyama) of the pelvis, hips and spine targets; each other
+   joint's global rotation by a regularised Kabsch fit of its rest vectors to the children (and,
+   with a lower weight, grandchildren) targets, ``argmin_R sum w |R v - u|^2 + eps |R - G_parent|^2``
+   -- the ``eps`` term picks the least twist relative to the parent where the targets leave it
+   free (a single child, a straight limb);
+3. **refinement**: L-BFGS on a rotation increment per joint and a translation per frame
+   (``R_j = R_init_j exp(delta_j)``), all frames together, optionally with the shape; a small
+   penalty on the increments keeps free joints (weight 0) and free twists at the initialisation.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..body.base import BodyModel
+from ..body.kinematics import forward_kinematics, tree_levels
+from ..body.skeleton import SMPL_JOINTS, SMPL_PARENTS
+from ..geometry import rotmat_to_rotvec, rotvec_to_rotmat, umeyama
+
+log = logging.getLogger(__name__)
+
+PARENTS = SMPL_PARENTS
+_J = {n: i for i, n in enumerate(SMPL_JOINTS)}
+# distances between non-adjacent joints that also fix proportions (used when both are mapped)
+EXTRA_PAIRS = (
+    ("left_hip", "right_hip"),
+    ("left_shoulder", "right_shoulder"),
+    ("left_hip", "neck"),
+    ("right_hip", "neck"),
+    ("neck", "left_shoulder"),
+    ("neck", "right_shoulder"),
+)
+
+
+@dataclass
+class IKResult:
+    root_orient: Tensor  # (T, 3) axis-angle, world
+    pose_body: Tensor  # (T, 21, 3) axis-angle
+    trans: Tensor  # (T, 3)
+    shape: Tensor  # (S,)
+    joints: Tensor  # (T, 22, 3) FK of the solution (world)
+    loss: float  # final mean weighted squared error, m^2
+    iterations: int
+
+
+def _children(parents: tuple[int, ...]) -> list[list[int]]:
+    ch: list[list[int]] = [[] for _ in parents]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            ch[p].append(j)
+    return ch
+
+
+def shape_pairs(direct: np.ndarray) -> list[tuple[int, int]]:
+    """Joint pairs whose distances fix the shape (``direct`` (22,) bool: mapped joints).
+
+    Each direct joint with its nearest direct ancestor (a rigid bone when they are adjacent),
+    then :data:`EXTRA_PAIRS` (hip width, torso, shoulders: distances that vary a little with the
+    pose) only where they join joints not yet connected by the pairs before.
+    """
+    pairs = []
+    comp = list(range(len(PARENTS)))
+
+    def find(i):
+        while comp[i] != i:
+            i = comp[i]
+        return i
+
+    for j in range(1, len(PARENTS)):
+        if not direct[j]:
+            continue
+        a = PARENTS[j]
+        while a >= 0 and not direct[a]:
+            a = PARENTS[a]
+        if a >= 0:
+            pairs.append((a, j))
+            comp[find(j)] = find(a)
+    for a, b in EXTRA_PAIRS:
+        i, k = _J[a], _J[b]
+        if direct[i] and direct[k] and find(i) != find(k):
+            pairs.append((i, k))
+            comp[find(k)] = find(i)
+    return pairs
+
+
+def fit_shape(
+    model: BodyModel,
+    targets: Tensor,
+    direct: np.ndarray,
+    prior_weight: float = 1e-5,
+    iters: int = 100,
+) -> Tensor:
+    """One shape for a clip from its bone lengths.
+
+    Args:
+        targets (T, 22, 3): joint targets (metres); only ``direct`` joints are used.
+        direct (22,) bool: joints with a true anatomical correspondence.
+        prior_weight: weight of ``model.shape_prior`` against the mean squared length error (cm^2).
+    Returns:
+        (S,) shape, model dtype.
+    """
+    pairs = shape_pairs(direct)
+    dtype = targets.dtype
+    s0 = model.mean_shape().to(dtype)
+    if not pairs:
+        log.warning("no mapped bone to fit the shape to; using the mean shape")
+        return s0
+    a = torch.tensor([p[0] for p in pairs])
+    b = torch.tensor([p[1] for p in pairs])
+    L = (targets[:, a] - targets[:, b]).norm(dim=-1).median(dim=0).values  # (P,)
+    shape = s0.clone().requires_grad_(True)
+    opt = torch.optim.LBFGS([shape], lr=1.0, max_iter=iters, line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
+
+    def closure():
+        opt.zero_grad()
+        J = model.rest_joints(shape).to(dtype)
+        l = (J[a] - J[b]).norm(dim=-1)
+        loss = (((l - L) / 0.01) ** 2).mean() + prior_weight * model.shape_prior(shape).to(dtype)  # cm^2
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return shape.detach()
+
+
+def _proj_so3(M: Tensor) -> Tensor:
+    """Nearest rotation to each (...x3x3) matrix (SVD, determinant fixed to +1)."""
+    U, _, Vh = torch.linalg.svd(M)
+    d = torch.sign(torch.linalg.det(U @ Vh))
+    d = torch.where(d == 0, torch.ones_like(d), d)
+    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], dim=-1))
+    return U @ D @ Vh
+
+
+def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4, grand_weight: float = 0.3) -> tuple[Tensor, Tensor]:
+    """Closed-form initial local rotations and translations, all frames at once.
+
+    Args:
+        rest (22, 3): the model's rest joints (model frame).
+        targets (T, 22, 3): world targets; weights (22,) >= 0 (0: free joint).
+    Returns:
+        ``(local_rotmats (T, 22, 3, 3), trans (T, 3))`` with the pelvis at ``rest[0] + trans``.
+    """
+    T = targets.shape[0]
+    dtype = targets.dtype
+    ch = _children(PARENTS)
+    # root: rigid fit of the root and its weighted descendants (two levels)
+    idx = [0] + ch[0] + [g for c in ch[0] for g in ch[c]]
+    w = torch.stack([weights[k] * (1.0 if k == 0 or k in ch[0] else grand_weight) for k in idx])
+    s, R0, t0 = umeyama(rest[idx].expand(T, -1, -1), targets[:, idx], with_scale=False, weights=w.expand(T, -1))
+    G: list[Tensor | None] = [None] * len(PARENTS)
+    P: list[Tensor | None] = [None] * len(PARENTS)
+    G[0] = R0
+    P[0] = (R0 @ rest[0]) + t0
+    for level in tree_levels(PARENTS)[1:]:
+        for j in level:
+            p = PARENTS[j]
+            P[j] = P[p] + (G[p] @ (rest[j] - rest[p]))
+            desc = [(c, 1.0) for c in ch[j]] + [(g, grand_weight) for c in ch[j] for g in ch[c]]
+            desc = [(k, f * weights[k]) for k, f in desc if weights[k] > 0]
+            if not desc:
+                G[j] = G[p]
+                continue
+            M = eps * G[p]
+            for k, wk in desc:
+                u = targets[:, k] - P[j]  # (T, 3)
+                v = rest[k] - rest[j]  # (3,)
+                M = M + wk * u[:, :, None] * v[None, None, :]
+            G[j] = _proj_so3(M)
+    Gs = torch.stack(G, dim=1)  # (T, 22, 3, 3)
+    par = [max(p, 0) for p in PARENTS]
+    local = Gs[:, par].transpose(-1, -2) @ Gs
+    local[:, 0] = Gs[:, 0]
+    trans = P[0] - rest[0]
+    return local, trans
+
+
+def _ancestor_mask(parents: tuple[int, ...]) -> Tensor:
+    """(J, J) bool: ``[k, j]`` when joint ``j`` is ``k`` or one of its ancestors."""
+    J = len(parents)
+    A = torch.zeros(J, J, dtype=torch.bool)
+    for k in range(J):
+        j = k
+        while j >= 0:
+            A[k, j] = True
+            j = parents[j]
+    return A
+
+
+def _skew(v: Tensor) -> Tensor:
+    z = torch.zeros_like(v[..., 0])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return torch.stack([torch.stack([z, -w, y], -1), torch.stack([w, z, -x], -1), torch.stack([-y, x, z], -1)], dim=-2)
+
+
+def gauss_newton(
+    local: Tensor,
+    trans: Tensor,
+    rest: Tensor,
+    targets: Tensor,
+    weights: Tensor,
+    iters: int = 10,
+    damping: float = 1e-3,
+    rtol: float = 1e-4,
+    atol: float = 1e-14,
+) -> tuple[Tensor, Tensor, int]:
+    """Levenberg-Marquardt refinement of local rotations and root translations, per frame.
+
+    The frames are independent problems (at most 69 unknowns and 66 residuals), so every frame gets its
+    own exact Gauss-Newton step from the analytic Jacobian of forward kinematics: a rotation
+    increment ``R_j <- R_j exp(delta_j)`` moves a descendant joint ``k`` by
+    ``-[P_k - P_j]_x G_j delta_j``. Steps are damped (``damping`` times the mean curvature, adapted
+    per frame: accepted steps lower it, rejected ones raise it); rotations that move no target
+    (leaves) are not unknowns, and directions the targets do not see (free twists) get no step,
+    so they keep the initialisation. Stops when no frame's cost falls by more than the fraction
+    ``rtol`` in one iteration, or every frame's cost is below ``atol`` (m^2).
+
+    Args:
+        local (T, 22, 3, 3), trans (T, 3): the start; rest (22, 3); targets (T, 22, 3); weights (22,).
+    Returns:
+        ``(local, trans, iterations)``.
+    """
+    T, J = targets.shape[:2]
+    dtype = targets.dtype
+    anc = _ancestor_mask(PARENTS) & ~torch.eye(J, dtype=torch.bool)  # [k, j]: j is a proper ancestor of k
+    rows = torch.nonzero(weights > 0)[:, 0]  # joints with a target
+    unk = torch.nonzero(anc[rows].any(0))[:, 0]  # rotations that move a target (others get no step)
+    pk, pj = torch.nonzero(anc[rows][:, unk], as_tuple=True)  # (row, unknown) pairs, local indices
+    nR, nU = len(rows), len(unk)
+    n = 3 * nU + 3
+    sw = weights[rows].sqrt()
+    lam = torch.full((T,), damping, dtype=dtype)
+    eye = torch.eye(n, dtype=dtype)
+    Jac = torch.zeros(T, nR, nU + 1, 3, 3, dtype=dtype)  # (frame, target row, unknown block, row, col)
+    Jac[:, torch.arange(nR), nU] = torch.eye(3, dtype=dtype)  # d joint / d trans
+
+    def evaluate(L, t):
+        G, P = forward_kinematics(L, rest, PARENTS)
+        P = P + t[:, None, :]
+        return G, P, (weights * ((P - targets) ** 2).sum(-1)).sum(-1)
+
+    G, P, c = evaluate(local, trans)
+    it = 0
+    for it in range(1, iters + 1):
+        D = P[:, rows[pk]] - P[:, unk[pj]]  # (T, pairs, 3): target joint relative to its ancestor
+        Gj = G[:, unk[pj]]  # (T, pairs, 3, 3)
+        # d P_k / d delta_j = -[D]_x G_j: column c is -D x G_j[:, c]
+        Jac[:, pk, pj] = -torch.linalg.cross(D[..., :, None].expand_as(Gj), Gj, dim=-2)
+        Jw = (Jac * sw[None, :, None, None, None]).permute(0, 1, 3, 2, 4).reshape(T, 3 * nR, n)
+        r = ((P[:, rows] - targets[:, rows]) * sw[None, :, None]).reshape(T, 3 * nR)
+        H = Jw.transpose(1, 2) @ Jw
+        g = (Jw.transpose(1, 2) @ r[..., None])[..., 0]
+        scale = H.diagonal(dim1=1, dim2=2).mean(-1).clamp_min(1e-12)
+        step = -torch.cholesky_solve(g[..., None], torch.linalg.cholesky(H + (lam * scale)[:, None, None] * eye))[..., 0]
+        dR = torch.eye(3, dtype=dtype).repeat(T, J, 1, 1)
+        dR[:, unk] = rotvec_to_rotmat(step[:, : 3 * nU].reshape(T, nU, 3))
+        L_new = local @ dR
+        t_new = trans + step[:, 3 * nU :]
+        G_new, P_new, c_new = evaluate(L_new, t_new)
+        ok = c_new < c
+        local = torch.where(ok[:, None, None, None], L_new, local)
+        trans = torch.where(ok[:, None], t_new, trans)
+        G = torch.where(ok[:, None, None, None], G_new, G)
+        P = torch.where(ok[:, None, None], P_new, P)
+        lam = torch.where(ok, lam / 3.0, lam * 5.0).clamp(1e-9, 1e6)
+        gain = ((c - torch.where(ok, c_new, c)) / c.clamp_min(atol)).max()
+        c = torch.where(ok, c_new, c)
+        if gain < rtol or c.max() < atol:
+            break
+    return local, trans, it
+
+
+def solve_ik(
+    model: BodyModel,
+    targets: Tensor,
+    weights: Tensor,
+    shape: Tensor,
+    *,
+    iters: int = 10,
+    refine_shape: bool = False,
+    shape_rounds: int = 2,
+    shape_prior_weight: float = 1e-5,
+    chunk: int = 1024,
+) -> IKResult:
+    """Body-model parameters whose joints match ``targets`` (see the module docstring).
+
+    Args:
+        targets (T, 22, 3): world joint targets (metres), SMPL order.
+        weights (22,): per-joint weights (0 = free).
+        shape (S,): the clip's shape (the start value when ``refine_shape``).
+        iters: Gauss-Newton iterations (0: closed form only).
+        refine_shape: after the pose solve, refit the shape to the joint errors of all frames
+            (L-BFGS, poses fixed) and solve the poses again, ``shape_rounds`` times.
+        chunk: frames per batch (bounds memory: ~35 kB per frame).
+    """
+    dtype = targets.dtype
+    weights = weights.to(dtype)
+    shape = shape.to(dtype)
+    T = targets.shape[0]
+    wsum = weights.sum().clamp_min(1e-9)
+    n_it = 0
+    rounds = shape_rounds if refine_shape else 0
+    local = trans = None
+    for rnd in range(rounds + 1):
+        with torch.no_grad():
+            rest = model.rest_joints(shape).to(dtype)
+            Ls, ts = [], []
+            for a in range(0, T, chunk):
+                X = targets[a : a + chunk]
+                if local is None:
+                    L0, t0 = init_pose(rest, X, weights)
+                else:  # warm start from the previous round
+                    L0, t0 = local[a : a + chunk], trans[a : a + chunk]
+                if iters > 0:
+                    L0, t0, k = gauss_newton(L0, t0, rest, X, weights, iters=iters)
+                    n_it = max(n_it, k)
+                Ls.append(L0)
+                ts.append(t0)
+            local, trans = torch.cat(Ls), torch.cat(ts)
+        if rnd == rounds:
+            break
+        shape, trans = _refit_shape(model, shape, local, trans, targets, weights, shape_prior_weight)
+    with torch.no_grad():
+        rest = model.rest_joints(shape).to(dtype)
+        _, P = forward_kinematics(local, rest, PARENTS)
+        joints = P + trans[:, None, :]
+        loss = float((weights[None, :, None] * (joints - targets) ** 2).sum() / (wsum * T))
+        rotvec = rotmat_to_rotvec(local)
+    return IKResult(
+        root_orient=rotvec[:, 0],
+        pose_body=rotvec[:, 1:],
+        trans=trans,
+        shape=shape,
+        joints=joints,
+        loss=loss,
+        iterations=int(n_it),
+    )
+
+
+def _refit_shape(model, shape, local, trans, targets, weights, prior_weight, iters: int = 30):
+    """Shape minimising the joint errors with the poses fixed; the pelvis stays where it was."""
+    dtype = targets.dtype
+    with torch.no_grad():
+        J0_old = model.rest_joints(shape).to(dtype)[0]
+    sh = shape.clone().requires_grad_(True)
+    opt = torch.optim.LBFGS([sh], lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
+    wsum = weights.sum().clamp_min(1e-9)
+
+    def closure():
+        opt.zero_grad()
+        rest = model.rest_joints(sh).to(dtype)
+        _, P = forward_kinematics(local, rest, PARENTS)
+        joints = P + (trans + (J0_old - rest[0]))[:, None, :]
+        loss = (weights[None, :, None] * ((joints - targets) / 0.01) ** 2).sum() / (wsum * len(targets))
+        loss = loss + prior_weight * model.shape_prior(sh).to(dtype)
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    with torch.no_grad():
+        new = sh.detach()
+        trans = trans + (J0_old - model.rest_joints(new).to(dtype)[0])
+    return new, trans

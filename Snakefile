@@ -26,6 +26,7 @@ wildcard_constraints:
 
 
 include: "workflow/rules/frames.smk"
+include: "workflow/rules/mocap.smk"
 
 
 rule all:

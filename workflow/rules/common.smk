@@ -24,3 +24,16 @@ def frames_source(wildcards):
 
 def frames_params(wildcards):
     return PLAN.params_json("frames", wildcards.dataset, wildcards.seq)
+
+
+# ---- motion capture clip stores (offline: `snakemake mocap_all`) ----
+MOCAP_SOURCES = config["mocap"]["sources"]
+MOCAP_DIR = config["mocap"]["store_dir"] or f"{WORK}/mocap"
+
+
+def mocap_source(wildcards):
+    return MOCAP_SOURCES[wildcards.source]
+
+
+def mocap_params(wildcards):
+    return PLAN.global_params_json("mocap")

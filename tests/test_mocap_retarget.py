@@ -144,7 +144,7 @@ def test_retarget_bvh_end_to_end_floor_and_resampling(tmp_path):
     trans[:, 2] += 0.3 - v0[0, 22:, 2].min()
     bvh = write_body_bvh(tmp_path / "clip.bvh", root.numpy(), pose.numpy(), trans.numpy(), rest.numpy(), 60.0)
     source = load_joint_map(_smpl_map(tmp_path))
-    (rec,) = import_files([bvh], model, {"fps": 30}, source=source)
+    (rec,) = import_files([bvh], model, {"fps": 30, "shape_prior_weight": 1e-5}, source=source)
     r = rec.result
     assert len(r.trans) == 61 and r.fps == 30 and rec.source_fps == 60
     assert r.stats["mean_err_mm"] < 1.0 and r.stats["max_err_mm"] < 1.0
@@ -233,7 +233,7 @@ def test_clip_names_disambiguate_repeated_stems(tmp_path):
 def test_mocap_commands(tmp_path, capsys):
     folder = _two_clip_folder(tmp_path)
     out = tmp_path / "store.h5"
-    rc = main(["mocap", "import", str(folder), str(out), "--body-model", MODEL, "--joint-map", str(_smpl_map(tmp_path)), "--params", '{"ik_iters": 8}'])
+    rc = main(["mocap", "import", str(folder), str(out), "--body", MODEL, "--joint-map", str(_smpl_map(tmp_path)), "--params", '{"ik_iters": 8}'])
     text = capsys.readouterr().out
     assert rc == 0, text
     lines = [ln for ln in text.splitlines() if ln.startswith("take_")]
@@ -242,12 +242,12 @@ def test_mocap_commands(tmp_path, capsys):
     assert artifacts.read(out, "mocap").provenance["params"]["ik_iters"] == 8
     assert main(["mocap", "plot", str(out), "take_1", "10", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 10_000
-    assert main(["mocap", "export", str(out), "take_0", str(tmp_path / "e.bvh"), "--body-model", MODEL]) == 0
+    assert main(["mocap", "export", str(out), "take_0", str(tmp_path / "e.bvh"), "--body", MODEL]) == 0
     assert (tmp_path / "e.bvh").read_text().startswith("HIERARCHY\nROOT pelvis")
     capsys.readouterr()
     assert main(["mocap", "plot", str(out), "take_1", "999", str(tmp_path / "g.png")]) == 1
     assert "frame 999 is out of range" in capsys.readouterr().err
-    assert main(["mocap", "import", str(tmp_path / "none"), str(out), "--body-model", MODEL]) == 1
+    assert main(["mocap", "import", str(tmp_path / "none"), str(out), "--body", MODEL]) == 1
 
 
 @pytest.mark.shared
@@ -271,3 +271,19 @@ def test_import_real_bandai_and_cmu_clips(tmp_path):
         assert r.result.contacts[:, [7, 8, 10, 11]].any(1).mean() > 0.5  # walking: a foot is down most of the time
     store = read_store(tmp_path / "real.h5")
     assert "CC BY-NC 4.0" in store.attrs["licence"] and "NSF EIA-0196217" in store.attrs["attribution"]
+
+
+@pytest.mark.shared
+@pytest.mark.skipif(not MOCAP.is_dir(), reason="needs ../shared/mocap")
+def test_anny_retargeting_error_below_20mm(tmp_path):
+    """The issue's target: a mean joint error under 20 mm on Bandai-Namco and CMU clips with anny."""
+    from slahmr.mocap.cli import load_body_model
+
+    model = load_body_model({"backend": "anny"})
+    bandai = MOCAP / "bandai-namco-research-motiondataset/dataset/Bandai-Namco-Research-Motiondataset-2/data/dataset-2_walk_normal_001.bvh"
+    for rec in import_files([bandai, MOCAP / "cmu" / "131_01.bvh"], model, {"fps": 30}):
+        s = rec.result.stats
+        assert s["mean_err_mm"] < 20 and s["max_err_mm"] < 60, (rec.name, s)
+        R = rotvec_to_rotmat(torch.from_numpy(rec.result.pose_body))
+        step = angle_between(R[1:], R[:-1])  # no flips: local rotations move smoothly
+        assert np.percentile(step.numpy(), 99) < np.radians(35), rec.name

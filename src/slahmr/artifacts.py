@@ -309,6 +309,7 @@ MOCAP = register(
         attrs=(
             Attr("fps", "float", "target frame rate of the import", unit="1/s"),
             Attr("body_model", "str", "name of the body model backend the clips were fitted with"),
+            Attr("body", "json", "the `body:` configuration section of that model (absent for a user's module:Class model)", optional=True),
             Attr("licence", "str", "licences of the data in this file (one per source set, '; '-separated)"),
             Attr("attribution", "str", "attribution texts of the source sets, one per line"),
             Attr("source_sets", "json", "source set name -> {licence, attribution, clips}"),

@@ -99,3 +99,7 @@ class Plan:
     def global_params_json(self, step: str) -> str:
         """Canonical JSON of a step that runs outside the datasets (``mocap``): its ``steps.<step>``."""
         return canonical_json(step_params(step, self.config.get("steps", {}).get(step, {})))
+
+    def section_json(self, section: str) -> str:
+        """Canonical JSON of a top-level section (``body``), defaults filled."""
+        return canonical_json(self.config.get(section, {}))

@@ -37,3 +37,7 @@ def mocap_source(wildcards):
 
 def mocap_params(wildcards):
     return PLAN.global_params_json("mocap")
+
+
+def mocap_body(wildcards):
+    return PLAN.section_json("body")

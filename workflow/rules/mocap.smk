@@ -6,6 +6,7 @@ rule mocap_import:
         f"{MOCAP_DIR}/{{source}}.h5",
     params:
         step=mocap_params,
+        body=mocap_body,
     log:
         f"{LOGS}/mocap/{{source}}.log",
     benchmark:
@@ -17,7 +18,7 @@ rule mocap_import:
     conda:
         ENV
     shell:
-        "slahmr mocap import {input:q} {output:q} --params {params.step:q} --threads {threads} > {log:q} 2>&1"
+        "slahmr mocap import {input:q} {output:q} --params {params.step:q} --body {params.body:q} --threads {threads} > {log:q} 2>&1"
 
 
 rule mocap_all:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import re
 import time
 from typing import Any
 
@@ -13,22 +14,32 @@ from ..config import parse_params_arg, step_params
 log = logging.getLogger(__name__)
 
 
-def load_body_model(spec: str, **kw: Any):
-    """A body model by backend name (``anny``, ``smplh``) or ``module:Class`` (a user's BodyModel)."""
-    if ":" in spec:
+_CLASS = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+def body_spec(text: str | None) -> dict[str, Any] | str:
+    """``--body``: a backend name, inline JSON / ``@file`` of a ``body:`` section, or ``module:Class``."""
+    if not text:
+        return {}
+    if _CLASS.match(text):
+        return text
+    if text in ("anny", "smplh", "smpl"):
+        return {"backend": text}
+    return parse_params_arg(text)
+
+
+def load_body_model(spec: dict[str, Any] | str):
+    """The body model of a ``body:`` section (in float64: the retargeting runs in double), or a
+    user's :class:`~slahmr.body.base.BodyModel` given as ``module:Class``."""
+    if isinstance(spec, str):
         mod, _, cls = spec.partition(":")
         try:
             return getattr(importlib.import_module(mod), cls)()
         except (ImportError, AttributeError) as e:
             raise ConfigError(f"body model {spec!r}: cannot import it: {e}") from None
-    try:
-        from ..body import load_body_model as load
-    except ImportError:
-        raise ConfigError(
-            f"body model {spec!r}: this slahmr has no body-model backends (slahmr.body.load_body_model); "
-            "pass a BodyModel as module:Class"
-        ) from None
-    return load(spec, **kw)
+    from ..body import load_body_model as load
+
+    return load({**spec, "dtype": "float64"})
 
 
 def add_arguments(p) -> None:
@@ -37,8 +48,8 @@ def add_arguments(p) -> None:
     imp.add_argument("sources", nargs="+", help="BVH files, folders of them (searched recursively), or AMASS .npz files")
     imp.add_argument("out", help="the clip store to write (.h5)")
     imp.add_argument("--params", help="steps.mocap parameters: inline JSON or @file (JSON/YAML)")
-    imp.add_argument("--body-model", help="backend name or module:Class (default: the params' body_model)")
-    imp.add_argument("--source-model", help="body model that computes AMASS joints (SMPL-H: 'smplh')")
+    imp.add_argument("--body", help="the body model: a backend name, a `body:` section as JSON or @file, or module:Class (default: anny)")
+    imp.add_argument("--source-body", help="the body model that computes AMASS joints, same forms as --body (SMPL-H: a smplh section)")
     imp.add_argument("--joint-map", help="YAML joint map for a skeleton that is not built in (docs/mocap.md)")
     imp.add_argument("--limit", type=int, help="only the first N files (a quick check)")
     imp.add_argument("--threads", type=int, default=1, help="torch threads (small batched ops run best on 1)")
@@ -51,7 +62,7 @@ def add_arguments(p) -> None:
     ex.add_argument("store", help="a clip store (.h5)")
     ex.add_argument("clip", help="clip name")
     ex.add_argument("out", help="output .bvh")
-    ex.add_argument("--body-model", help="backend the store was fitted with (default: the store's)")
+    ex.add_argument("--body", help="the body model the store was fitted with (default: the store's `body` attribute)")
     ex.add_argument("--up", choices=("z", "y"), default="z", help="up axis of the file (default z)")
 
 
@@ -68,8 +79,9 @@ def _run_import(args) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     params = step_params("mocap", parse_params_arg(args.params))
-    model = load_body_model(args.body_model or params["body_model"])
-    source_model = load_body_model(args.source_model) if args.source_model else None
+    body = body_spec(args.body)
+    model = load_body_model(body)
+    source_model = load_body_model(body_spec(args.source_body)) if args.source_body else None
     source = load_joint_map(args.joint_map) if args.joint_map else None
     files = find_sources(args.sources)
     if args.limit:
@@ -85,7 +97,10 @@ def _run_import(args) -> int:
         )
 
     records = import_files(files, model, params, source=source, source_model=source_model, on_clip=report)
-    write_store(args.out, records, body_model=model.name, fps=params["fps"], params=params, inputs={f"source{i}": s for i, s in enumerate(args.sources)})
+    write_store(
+        args.out, records, body_model=model.name, body=body if isinstance(body, dict) else None, fps=params["fps"],
+        params=params, inputs={f"source{i}": s for i, s in enumerate(args.sources)},
+    )
     n = sum(len(r.result.trans) for r in records)
     means = [r.result.stats["mean_err_mm"] for r in records]
     print(
@@ -107,13 +122,19 @@ def _run_export(args) -> int:
     import torch
 
     from .export import write_body_bvh
+    from .ik import rest_joints
     from .store import read_store
 
     store = read_store(args.store)
     c = store.clip(args.clip)
-    model = load_body_model(args.body_model or store.attrs["body_model"])
+    if args.body:
+        model = load_body_model(body_spec(args.body))
+    elif "body" in store.attrs:
+        model = load_body_model(store.attrs["body"])
+    else:
+        raise ConfigError(f"{args.store}: fitted with {store.attrs['body_model']!r}, a custom model: pass --body module:Class")
     with torch.no_grad():
-        rest = model.rest_joints(torch.as_tensor(c["shape"], dtype=torch.float64)).double().cpu().numpy()
+        rest = rest_joints(model, torch.as_tensor(c["shape"], dtype=torch.float64)).cpu().numpy()
     out = write_body_bvh(args.out, c["root_orient"], c["pose_body"], c["trans"], rest, store.row(args.clip)["fps"], up=args.up)
     print(f"wrote {out} ({len(c['trans'])} frames)")
     return 0

@@ -9,13 +9,14 @@ that FK, vectorised over all frames:
    directly mapped joints match the medians of the source's distances, plus the shape prior;
 2. **closed-form initialisation**, joint by joint down the tree, every frame at once: the root
    by a weighted rigid alignment (Umeyama) of the pelvis, hips and spine targets; each other
-   joint's global rotation by a regularised Kabsch fit of its rest vectors to the children (and,
-   with a lower weight, grandchildren) targets, ``argmin_R sum w |R v - u|^2 + eps |R - G_parent|^2``
-   -- the ``eps`` term picks the least twist relative to the parent where the targets leave it
-   free (a single child, a straight limb);
-3. **refinement**: L-BFGS on a rotation increment per joint and a translation per frame
-   (``R_j = R_init_j exp(delta_j)``), all frames together, optionally with the shape; a small
-   penalty on the increments keeps free joints (weight 0) and free twists at the initialisation.
+   joint's global rotation by a regularised Kabsch fit of its rest bone vectors to the source's
+   bone vectors towards its nearest targets below (its children, or through a free child such as
+   a collar, that child's children): ``argmin_R sum w |R v - u|^2 + eps |R - G_parent|^2`` -- the
+   ``eps`` term picks the least twist relative to the parent where a single bone leaves it free;
+3. **Gauss-Newton** (Levenberg-Marquardt) per frame with the analytic FK Jacobian, batched over
+   frames, with a prior towards the start rotations (:func:`gauss_newton`);
+4. optionally, **twists from the source** (:func:`align_to_source`) and another Gauss-Newton
+   pass; optionally, **shape refits** to all joint errors (poses fixed) and Gauss-Newton again.
 """
 
 from __future__ import annotations
@@ -56,6 +57,22 @@ class IKResult:
     joints: Tensor  # (T, 22, 3) FK of the solution (world)
     loss: float  # final mean weighted squared error, m^2
     iterations: int
+
+
+def model_dtype(model: BodyModel) -> torch.dtype:
+    """The floating dtype of a model's buffers (float64 when it has none)."""
+    return next((b.dtype for b in model.buffers() if b.is_floating_point()), torch.float64)
+
+
+def rest_joints(model: BodyModel, shape: Tensor) -> Tensor:
+    """``model.rest_joints`` evaluated in the model's dtype, returned in ``shape``'s (differentiable)."""
+    return model.rest_joints(shape.to(model_dtype(model))).to(shape.dtype)
+
+
+def call_model(model: BodyModel, method: str, *args: Tensor, **kw):
+    """``model.<method>(*args)`` with the tensors cast to the model's dtype."""
+    md = model_dtype(model)
+    return getattr(model, method)(*(a.to(md) for a in args), **kw)
 
 
 def _children(parents: tuple[int, ...]) -> list[list[int]]:
@@ -128,9 +145,9 @@ def fit_shape(
 
     def closure():
         opt.zero_grad()
-        J = model.rest_joints(shape).to(dtype)
+        J = rest_joints(model, shape)
         l = (J[a] - J[b]).norm(dim=-1)
-        loss = (((l - L) / 0.01) ** 2).mean() + prior_weight * model.shape_prior(shape).to(dtype)  # cm^2
+        loss = (((l - L) / 0.01) ** 2).mean() + prior_weight * call_model(model, "shape_prior", shape).to(dtype)  # cm^2
         loss.backward()
         return loss
 
@@ -147,7 +164,16 @@ def _proj_so3(M: Tensor) -> Tensor:
     return U @ D @ Vh
 
 
-def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4, grand_weight: float = 0.3) -> tuple[Tensor, Tensor]:
+def _targets_below(j: int, ch: list[list[int]], weights: Tensor) -> list[tuple[int, Tensor]]:
+    """The nearest joints below ``j`` that have a target: its weighted children, and through a
+    free child (weight 0, e.g. a collar) that child's own nearest targets."""
+    out = []
+    for c in ch[j]:
+        out += [(c, weights[c])] if weights[c] > 0 else _targets_below(c, ch, weights)
+    return out
+
+
+def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4) -> tuple[Tensor, Tensor]:
     """Closed-form initial local rotations and translations, all frames at once.
 
     Args:
@@ -160,8 +186,8 @@ def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4,
     dtype = targets.dtype
     ch = _children(PARENTS)
     # root: rigid fit of the root and its weighted descendants (two levels)
-    idx = [0] + ch[0] + [g for c in ch[0] for g in ch[c]]
-    w = torch.stack([weights[k] * (1.0 if k == 0 or k in ch[0] else grand_weight) for k in idx])
+    idx = [0] + [k for k, _ in _targets_below(0, ch, weights)]
+    w = weights[idx]
     s, R0, t0 = umeyama(rest[idx].expand(T, -1, -1), targets[:, idx], with_scale=False, weights=w.expand(T, -1))
     G: list[Tensor | None] = [None] * len(PARENTS)
     P: list[Tensor | None] = [None] * len(PARENTS)
@@ -171,14 +197,16 @@ def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4,
         for j in level:
             p = PARENTS[j]
             P[j] = P[p] + (G[p] @ (rest[j] - rest[p]))
-            desc = [(c, 1.0) for c in ch[j]] + [(g, grand_weight) for c in ch[j] for g in ch[c]]
-            desc = [(k, f * weights[k]) for k, f in desc if weights[k] > 0]
+            desc = _targets_below(j, ch, weights)
             if not desc:
                 G[j] = G[p]
                 continue
             M = eps * G[p]
+            # bone directions as the source has them: from the joint's own target where it has
+            # one (the chain above may miss it by centimetres, which would bend short bones)
+            base = targets[:, j] if weights[j] > 0 else P[j]
             for k, wk in desc:
-                u = targets[:, k] - P[j]  # (T, 3)
+                u = targets[:, k] - base  # (T, 3)
                 v = rest[k] - rest[j]  # (3,)
                 M = M + wk * u[:, :, None] * v[None, None, :]
             G[j] = _proj_so3(M)
@@ -215,23 +243,27 @@ def gauss_newton(
     targets: Tensor,
     weights: Tensor,
     iters: int = 10,
+    prior: float = 1e-3,
     damping: float = 1e-3,
     rtol: float = 1e-4,
     atol: float = 1e-14,
 ) -> tuple[Tensor, Tensor, int]:
     """Levenberg-Marquardt refinement of local rotations and root translations, per frame.
 
-    The frames are independent problems (at most 69 unknowns and 66 residuals), so every frame gets its
-    own exact Gauss-Newton step from the analytic Jacobian of forward kinematics: a rotation
+    The frames are independent problems (at most 69 unknowns and 66 residuals), so every frame gets
+    its own exact Gauss-Newton step from the analytic Jacobian of forward kinematics: a rotation
     increment ``R_j <- R_j exp(delta_j)`` moves a descendant joint ``k`` by
-    ``-[P_k - P_j]_x G_j delta_j``. Steps are damped (``damping`` times the mean curvature, adapted
-    per frame: accepted steps lower it, rejected ones raise it); rotations that move no target
-    (leaves) are not unknowns, and directions the targets do not see (free twists) get no step,
-    so they keep the initialisation. Stops when no frame's cost falls by more than the fraction
-    ``rtol`` in one iteration, or every frame's cost is below ``atol`` (m^2).
+    ``-[P_k - P_j]_x G_j delta_j``. The cost is the weighted squared joint error plus
+    ``prior * |log(R_start^T R)|^2`` per joint: directions the targets hardly see (a twist, the
+    redundancy of spine and collar) stay at the start instead of drifting from frame to frame.
+    Steps are damped (``damping`` times the mean curvature, adapted per frame: accepted steps lower
+    it, rejected ones raise it); rotations that move no target (leaves) are not unknowns. Stops when
+    no frame's cost falls by more than the fraction ``rtol`` in one iteration, or every frame's
+    cost is below ``atol`` (m^2).
 
     Args:
         local (T, 22, 3, 3), trans (T, 3): the start; rest (22, 3); targets (T, 22, 3); weights (22,).
+        prior: m^2 per rad^2 (1e-3: turning a joint 1 rad away costs as much as 3.2 cm of error).
     Returns:
         ``(local, trans, iterations)``.
     """
@@ -246,15 +278,18 @@ def gauss_newton(
     sw = weights[rows].sqrt()
     lam = torch.full((T,), damping, dtype=dtype)
     eye = torch.eye(n, dtype=dtype)
+    reg = torch.cat([torch.full((3 * nU,), prior, dtype=dtype), torch.zeros(3, dtype=dtype)])
+    start = local[:, unk].transpose(-1, -2)
     Jac = torch.zeros(T, nR, nU + 1, 3, 3, dtype=dtype)  # (frame, target row, unknown block, row, col)
     Jac[:, torch.arange(nR), nU] = torch.eye(3, dtype=dtype)  # d joint / d trans
 
     def evaluate(L, t):
         G, P = forward_kinematics(L, rest, PARENTS)
         P = P + t[:, None, :]
-        return G, P, (weights * ((P - targets) ** 2).sum(-1)).sum(-1)
+        dev = rotmat_to_rotvec(start @ L[:, unk])  # (T, nU, 3) rotation away from the start
+        return G, P, dev, (weights * ((P - targets) ** 2).sum(-1)).sum(-1) + prior * (dev**2).sum((-1, -2))
 
-    G, P, c = evaluate(local, trans)
+    G, P, dev, c = evaluate(local, trans)
     it = 0
     for it in range(1, iters + 1):
         D = P[:, rows[pk]] - P[:, unk[pj]]  # (T, pairs, 3): target joint relative to its ancestor
@@ -263,26 +298,55 @@ def gauss_newton(
         Jac[:, pk, pj] = -torch.linalg.cross(D[..., :, None].expand_as(Gj), Gj, dim=-2)
         Jw = (Jac * sw[None, :, None, None, None]).permute(0, 1, 3, 2, 4).reshape(T, 3 * nR, n)
         r = ((P[:, rows] - targets[:, rows]) * sw[None, :, None]).reshape(T, 3 * nR)
-        H = Jw.transpose(1, 2) @ Jw
+        H = Jw.transpose(1, 2) @ Jw + torch.diag(reg)
         g = (Jw.transpose(1, 2) @ r[..., None])[..., 0]
+        g[:, : 3 * nU] += prior * dev.reshape(T, -1)  # d|dev|^2/2 ~ dev (first order)
         scale = H.diagonal(dim1=1, dim2=2).mean(-1).clamp_min(1e-12)
         step = -torch.cholesky_solve(g[..., None], torch.linalg.cholesky(H + (lam * scale)[:, None, None] * eye))[..., 0]
         dR = torch.eye(3, dtype=dtype).repeat(T, J, 1, 1)
         dR[:, unk] = rotvec_to_rotmat(step[:, : 3 * nU].reshape(T, nU, 3))
         L_new = local @ dR
         t_new = trans + step[:, 3 * nU :]
-        G_new, P_new, c_new = evaluate(L_new, t_new)
+        G_new, P_new, dev_new, c_new = evaluate(L_new, t_new)
         ok = c_new < c
         local = torch.where(ok[:, None, None, None], L_new, local)
         trans = torch.where(ok[:, None], t_new, trans)
         G = torch.where(ok[:, None, None, None], G_new, G)
         P = torch.where(ok[:, None, None], P_new, P)
+        dev = torch.where(ok[:, None, None], dev_new, dev)
         lam = torch.where(ok, lam / 3.0, lam * 5.0).clamp(1e-9, 1e6)
         gain = ((c - torch.where(ok, c_new, c)) / c.clamp_min(atol)).max()
         c = torch.where(ok, c_new, c)
         if gain < rtol or c.max() < atol:
             break
     return local, trans, it
+
+
+def align_to_source(local: Tensor, rest: Tensor, source_rot: Tensor, mask: Tensor) -> Tensor:
+    """Take twists (and leaf rotations) from the source's own joint rotations.
+
+    Joint positions fix every rotation but the twist of a segment about its bone (the knee, a ball
+    joint in the model, absorbs any twist of the hip) and leave leaves (head, wrists, toes)
+    undetermined. A source rig rotates the same physical segments, only from other rest frames:
+    ``G_j(t) = G_src(t) C_j`` with one constant ``C_j`` per joint, the rotation that best maps the
+    source segment frames onto the solved ones over the clip (``C_j = proj_SO3(sum_t G_src^T G_j)``).
+
+    Args:
+        local (T, 22, 3, 3): solved local rotations; rest (22, 3).
+        source_rot (T, 22, 3, 3): world rotations of the source joints mapped to each SMPL joint.
+        mask (22,) bool: joints to take from the source (not the root: positions fix it).
+    Returns:
+        (T, 22, 3, 3) local rotations: the source's for masked joints, unchanged global rotations elsewhere.
+    """
+    G, _ = forward_kinematics(local, rest, PARENTS)
+    idx = torch.nonzero(mask)[:, 0]
+    C = _proj_so3(torch.einsum("tjia,tjib->jab", source_rot[:, idx], G[:, idx]))  # (n, 3, 3)
+    G = G.clone()
+    G[:, idx] = source_rot[:, idx] @ C
+    par = [max(p, 0) for p in PARENTS]
+    out = G[:, par].transpose(-1, -2) @ G
+    out[:, 0] = G[:, 0]
+    return out
 
 
 def solve_ik(
@@ -295,6 +359,9 @@ def solve_ik(
     refine_shape: bool = False,
     shape_rounds: int = 2,
     shape_prior_weight: float = 1e-5,
+    source_rotations: Tensor | None = None,
+    source_mask: Tensor | None = None,
+    pose_prior: float = 1e-3,
     chunk: int = 1024,
 ) -> IKResult:
     """Body-model parameters whose joints match ``targets`` (see the module docstring).
@@ -306,6 +373,9 @@ def solve_ik(
         iters: Gauss-Newton iterations (0: closed form only).
         refine_shape: after the pose solve, refit the shape to the joint errors of all frames
             (L-BFGS, poses fixed) and solve the poses again, ``shape_rounds`` times.
+        source_rotations (T, 22, 3, 3), source_mask (22,) bool: the source joints' world
+            rotations, to take twists and leaf rotations from (:func:`align_to_source`).
+        pose_prior: pull of each stage's start rotations (m^2 per rad^2, see :func:`gauss_newton`).
         chunk: frames per batch (bounds memory: ~35 kB per frame).
     """
     dtype = targets.dtype
@@ -314,29 +384,31 @@ def solve_ik(
     T = targets.shape[0]
     wsum = weights.sum().clamp_min(1e-9)
     n_it = 0
-    rounds = shape_rounds if refine_shape else 0
+    # stages: solve from the closed form; [take the source's twists, solve]; [refit the shape, solve] x rounds
+    stages = ["init"] + (["source"] if source_rotations is not None else []) + (["shape"] * shape_rounds if refine_shape else [])
     local = trans = None
-    for rnd in range(rounds + 1):
+    for stage in stages:
+        if stage == "shape":
+            shape, trans = _refit_shape(model, shape, local, trans, targets, weights, shape_prior_weight)
         with torch.no_grad():
-            rest = model.rest_joints(shape).to(dtype)
+            rest = rest_joints(model, shape)
+            if stage == "source":
+                local = align_to_source(local, rest, source_rotations.to(dtype), source_mask)
             Ls, ts = [], []
             for a in range(0, T, chunk):
                 X = targets[a : a + chunk]
                 if local is None:
                     L0, t0 = init_pose(rest, X, weights)
-                else:  # warm start from the previous round
+                else:  # warm start from the stage before
                     L0, t0 = local[a : a + chunk], trans[a : a + chunk]
                 if iters > 0:
-                    L0, t0, k = gauss_newton(L0, t0, rest, X, weights, iters=iters)
+                    L0, t0, k = gauss_newton(L0, t0, rest, X, weights, iters=iters, prior=pose_prior)
                     n_it = max(n_it, k)
                 Ls.append(L0)
                 ts.append(t0)
             local, trans = torch.cat(Ls), torch.cat(ts)
-        if rnd == rounds:
-            break
-        shape, trans = _refit_shape(model, shape, local, trans, targets, weights, shape_prior_weight)
     with torch.no_grad():
-        rest = model.rest_joints(shape).to(dtype)
+        rest = rest_joints(model, shape)
         _, P = forward_kinematics(local, rest, PARENTS)
         joints = P + trans[:, None, :]
         loss = float((weights[None, :, None] * (joints - targets) ** 2).sum() / (wsum * T))
@@ -356,23 +428,23 @@ def _refit_shape(model, shape, local, trans, targets, weights, prior_weight, ite
     """Shape minimising the joint errors with the poses fixed; the pelvis stays where it was."""
     dtype = targets.dtype
     with torch.no_grad():
-        J0_old = model.rest_joints(shape).to(dtype)[0]
+        J0_old = rest_joints(model, shape)[0]
     sh = shape.clone().requires_grad_(True)
     opt = torch.optim.LBFGS([sh], lr=1.0, max_iter=iters, line_search_fn="strong_wolfe")
     wsum = weights.sum().clamp_min(1e-9)
 
     def closure():
         opt.zero_grad()
-        rest = model.rest_joints(sh).to(dtype)
+        rest = rest_joints(model, sh)
         _, P = forward_kinematics(local, rest, PARENTS)
         joints = P + (trans + (J0_old - rest[0]))[:, None, :]
         loss = (weights[None, :, None] * ((joints - targets) / 0.01) ** 2).sum() / (wsum * len(targets))
-        loss = loss + prior_weight * model.shape_prior(sh).to(dtype)
+        loss = loss + prior_weight * call_model(model, "shape_prior", sh).to(dtype)
         loss.backward()
         return loss
 
     opt.step(closure)
     with torch.no_grad():
         new = sh.detach()
-        trans = trans + (J0_old - model.rest_joints(new).to(dtype)[0])
+        trans = trans + (J0_old - rest_joints(model, new)[0])
     return new, trans

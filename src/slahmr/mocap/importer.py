@@ -17,6 +17,7 @@ from ..body.base import BodyModel
 from ..frames import natural_key
 from .amass import read_amass, resample_amass
 from .bvh import read_bvh
+from .ik import call_model
 from .retarget import DIRECT, SourceClip, bvh_targets, mocap_params, retarget
 from .sources import SourceSet, detect, labels_for
 from .store import ClipRecord, write_store
@@ -74,7 +75,7 @@ def import_amass(path: Path, model: BodyModel, params: dict[str, Any], source_mo
     betas[: min(S, motion.betas.size)] = motion.betas[:S]
     dt = torch.float64
     with torch.no_grad():
-        X = source_model.joints(torch.from_numpy(ro), torch.from_numpy(pb), torch.from_numpy(tr), torch.from_numpy(betas).to(dt))
+        X = call_model(source_model, "joints", *(torch.from_numpy(np.asarray(a, float)) for a in (ro, pb, tr, betas)))
     X = X.to(dt).cpu().numpy()
     src = SourceSet(
         name="amass", direct={}, spine=(), unit_m=1.0, up="z", licence=AMASS_LICENCE,
@@ -131,12 +132,17 @@ def import_to_store(
     out: str | os.PathLike,
     model: BodyModel,
     params: dict[str, Any] | None = None,
+    *,
+    body: dict[str, Any] | None = None,
     **kw: Any,
 ) -> list[ClipRecord]:
-    """Find, retarget and store: ``paths`` (files/folders) -> one clip store ``out``."""
+    """Find, retarget and store: ``paths`` (files/folders) -> one clip store ``out``.
+
+    ``body`` is the model's ``body:`` section, kept in the store so it can be rebuilt.
+    """
     p = mocap_params(params)
     files = find_sources(paths)
     records = import_files(files, model, p, **kw)
     inputs = {f"source{i}": path for i, path in enumerate(paths)}
-    write_store(out, records, body_model=model.name, fps=p["fps"], params=p, inputs=inputs)
+    write_store(out, records, body_model=model.name, fps=p["fps"], params=p, inputs=inputs, body=body)
     return records

@@ -20,7 +20,7 @@ from ..body.base import BodyModel
 from ..config import step_params
 from ..body.skeleton import CONTACT_JOINTS, SMPL_JOINTS
 from .bvh import BvhMotion, fk_local, has_synthetic_first_frame
-from .ik import fit_shape, solve_ik
+from .ik import call_model, fit_shape, rest_joints, solve_ik
 from .resample import resample_linear, resample_positions, resample_rotations, snap_fps
 from .sources import SourceSet
 
@@ -56,6 +56,7 @@ class SourceClip:
     source_fps: float
     dropped_first_frame: bool = False
     source_frames: int = 0
+    rotations: np.ndarray | None = None  # (T, 22, 3, 3) world rotations of the direct source joints
 
 
 def bvh_targets(motion: BvhMotion, source: SourceSet, fps: float = 30.0, drop_synthetic: bool = True) -> SourceClip:
@@ -74,13 +75,17 @@ def bvh_targets(motion: BvhMotion, source: SourceSet, fps: float = 30.0, drop_sy
     if abs(src_fps - fps) > 1e-9:
         pos = resample_positions(motion.num_frames, src_fps, fps)
         R, t = resample_rotations(R, pos), resample_linear(t, pos)
-    _, P = fk_local(R, t, motion.skeleton.parents)
-    P = np.einsum("ij,tkj->tki", up_to_z(source.up), P * source.unit_m)
+    G, P = fk_local(R, t, motion.skeleton.parents)
+    A = up_to_z(source.up)
+    P = np.einsum("ij,tkj->tki", A, P * source.unit_m)
+    G = np.einsum("ij,tkjl->tkil", A, G)  # world rotation of each source segment
     names = motion.skeleton.names
     X = np.zeros((P.shape[0], 22, 3))
+    rot = np.tile(np.eye(3), (P.shape[0], 22, 1, 1))
     kinds = np.zeros(22, np.int8)
     for smpl, src in source.direct.items():
         X[:, J[smpl]] = P[:, names.index(src)]
+        rot[:, J[smpl]] = G[:, names.index(src)]
         kinds[J[smpl]] = DIRECT
     hip_mid = 0.5 * (X[:, J["left_hip"]] + X[:, J["right_hip"]])
     spine = np.concatenate([hip_mid[:, None], P[:, [names.index(n) for n in source.spine]]], axis=1)
@@ -89,7 +94,7 @@ def bvh_targets(motion: BvhMotion, source: SourceSet, fps: float = 30.0, drop_sy
         kinds[[J[n] for n in SPINE_CHAIN if kinds[J[n]] != DIRECT]] = SPINE
     return SourceClip(
         targets=X, kinds=kinds, spine=spine, fps=fps, source_fps=src_fps,
-        dropped_first_frame=dropped, source_frames=n_src,
+        dropped_first_frame=dropped, source_frames=n_src, rotations=rot,
     )
 
 
@@ -173,7 +178,7 @@ def sole_offsets(model: BodyModel, shape: torch.Tensor) -> np.ndarray:
     dtype = shape.dtype
     z = torch.zeros(3, dtype=dtype)
     with torch.no_grad():
-        out = model.forward(z, torch.zeros(21, 3, dtype=dtype), z, shape, keypoints=False, vertices=True)
+        out = call_model(model, "forward", z, torch.zeros(21, 3, dtype=dtype), z, shape, keypoints=False, vertices=True)
     if out.vertices is None or out.vertices.shape[-2] == 0:
         log.warning("%s gives no vertices: the floor is put at the foot joints", model.name)
         return np.zeros(len(FOOT_JOINTS))
@@ -234,7 +239,7 @@ def retarget(model: BodyModel, src: SourceClip, params: dict[str, Any] | None = 
     Xt = torch.from_numpy(X)
     shape = fit_shape(model, Xt, direct, prior_weight=p["shape_prior_weight"]).to(dtype)
     with torch.no_grad():
-        rest = model.rest_joints(shape).to(dtype).cpu().numpy()
+        rest = rest_joints(model, shape).cpu().numpy()
     spine_idx = [J[n] for n in SPINE_CHAIN[:-1]]
     spine_mask = kinds[spine_idx] == SPINE
     if spine_mask.any():
@@ -247,10 +252,13 @@ def retarget(model: BodyModel, src: SourceClip, params: dict[str, Any] | None = 
     res = solve_ik(
         model, Xt, torch.from_numpy(w), shape, iters=p["ik_iters"], refine_shape=p["refine_shape"],
         shape_prior_weight=p["shape_prior_weight"],
+        source_rotations=None if src.rotations is None or not p["source_twists"] else torch.from_numpy(src.rotations),
+        source_mask=torch.from_numpy((kinds == DIRECT) & (np.arange(22) > 0)),
+        pose_prior=p["pose_prior"],
     )
     # floor from the lowest foot contacts of the fitted body
     with torch.no_grad():
-        joints = model.joints(res.root_orient, res.pose_body, res.trans, res.shape.expand(len(X), -1)).to(dtype).cpu().numpy()
+        joints = call_model(model, "joints", res.root_orient, res.pose_body, res.trans, res.shape.expand(len(X), -1)).to(dtype).cpu().numpy()
     sole = sole_offsets(model, res.shape)
     feet = joints[:, list(FOOT_JOINTS)]
     floor = estimate_floor(feet[..., 2] - sole[None], speeds(feet, src.fps), max_speed=p["floor_speed_mps"])

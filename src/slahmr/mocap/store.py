@@ -65,6 +65,7 @@ def write_store(
     *,
     body_model: str,
     fps: float,
+    body: Mapping[str, Any] | None = None,
     params: Mapping[str, Any] | None = None,
     inputs: Mapping[str, str | os.PathLike] | None = None,
 ) -> Path:
@@ -102,6 +103,7 @@ def write_store(
     attrs = {
         "fps": float(fps),
         "body_model": body_model,
+        "body": dict(body) if body is not None else None,
         "licence": "; ".join(f"{k}: {v['licence']}" for k, v in sets.items()),
         "attribution": "\n".join(v["attribution"] for v in sets.values() if v["attribution"]),
         "source_sets": sets,

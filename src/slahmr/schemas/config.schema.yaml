@@ -178,12 +178,8 @@ $defs:
     type: object
     default: {}
     additionalProperties: false
-    description: retargeting of motion capture to the body model (`slahmr mocap import`, docs/mocap.md)
+    description: retargeting of motion capture to the body model of the `body` section (`slahmr mocap import`, docs/mocap.md)
     properties:
-      body_model:
-        type: string
-        default: anny
-        description: body-model backend the clips are fitted with (anny | smplh | module:Class)
       fps:
         type: number
         exclusiveMinimum: 0
@@ -199,6 +195,15 @@ $defs:
         minimum: 0
         default: 10
         description: Gauss-Newton iterations per frame (it also stops when no frame improves by 1e-4)
+      pose_prior:
+        type: number
+        minimum: 0
+        default: 1.0e-3
+        description: "IK pull towards the closed-form (bone-direction) pose, m^2 per rad^2: keeps free directions (twists, spine-collar redundancy) from contorting to shave millimetres"
+      source_twists:
+        type: boolean
+        default: true
+        description: take each segment's twist about its bone, and the rotations of head, wrists and toes, from the source's joint rotations (positions leave them free)
       refine_shape:
         type: boolean
         default: true
@@ -206,8 +211,8 @@ $defs:
       shape_prior_weight:
         type: number
         minimum: 0
-        default: 1.0e-5
-        description: weight of the body model's shape prior against squared errors in cm^2
+        default: 0.1
+        description: weight of the body model's shape prior against mean squared errors in cm^2
       floor_speed_mps:
         type: number
         exclusiveMinimum: 0

@@ -9,7 +9,8 @@ from scipy.spatial.transform import Rotation
 from conftest import SHARED
 from helpers_body import LinearSkeletonModel
 from slahmr import ArtifactError, InputError, artifacts
-from slahmr.body.skeleton import SMPL_JOINTS
+from slahmr.body.kinematics import forward_kinematics
+from slahmr.body.skeleton import SMPL_JOINTS, SMPL_PARENTS
 from slahmr.cli import main
 from slahmr.geometry import angle_between, rotvec_to_rotmat, slerp_rotmats
 from slahmr.mocap.amass import read_amass, write_amass
@@ -155,6 +156,20 @@ def test_retarget_bvh_end_to_end_floor_and_resampling(tmp_path):
     out = model.forward(*(torch.from_numpy(a) for a in (r.root_orient, r.pose_body, r.trans)), torch.from_numpy(r.shape), vertices=True)
     assert abs(out.vertices[:, 22:, 2].min(-1).values.median()) < 0.01
     assert r.floor_shift > 0.2 and rec.licence == "CC0"
+    # twists about the bones and the leaves' rotations (head, wrists, toes) come from the source's
+    # joint rotations, up to one constant per joint: G_est(t) = G_true(t) K_j
+    rest = model.rest_joints(shape)
+    G_true, _ = forward_kinematics(rotvec_to_rotmat(torch.cat([root[::2, None], pose[::2]], 1)), rest, SMPL_PARENTS)
+    for twists, limit in ((True, 1.5e-2), (False, None)):
+        (rec2,) = import_files([bvh], model, {"fps": 30, "shape_prior_weight": 1e-5, "source_twists": twists}, source=source)
+        q = rec2.result
+        G_est, _ = forward_kinematics(rotvec_to_rotmat(torch.from_numpy(np.concatenate([q.root_orient[:, None], q.pose_body], 1))), rest, SMPL_PARENTS)
+        K = G_true.transpose(-1, -2) @ G_est
+        drift = angle_between(K, K[:1]).max()
+        if limit:
+            assert drift < limit, f"twist drift {np.degrees(float(drift)):.2f} deg with source twists"
+        else:
+            assert drift > 0.1, float(drift)  # positions alone: twists wander
 
 
 # ---- AMASS --------------------------------------------------------------------------------
@@ -287,3 +302,17 @@ def test_anny_retargeting_error_below_20mm(tmp_path):
         R = rotvec_to_rotmat(torch.from_numpy(rec.result.pose_body))
         step = angle_between(R[1:], R[:-1])  # no flips: local rotations move smoothly
         assert np.percentile(step.numpy(), 99) < np.radians(35), rec.name
+
+
+def test_snakemake_mocap_target_dry_run(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    src = _two_clip_folder(tmp_path)
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(yaml.safe_dump({"work_dir": str(tmp_path / "work"), "mocap": {"sources": {"synth": str(src)}}}))
+    r = subprocess.run([sys.executable, "-m", "snakemake", "mocap_all", "-n", "--cores", "1", "--configfile", str(cfg)], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "mocap_import" in r.stdout and str(tmp_path / "work" / "mocap" / "synth.h5") in r.stdout

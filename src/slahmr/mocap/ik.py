@@ -243,7 +243,10 @@ def gauss_newton(
     targets: Tensor,
     weights: Tensor,
     iters: int = 10,
-    prior: float = 1e-3,
+    prior: float = 1e-4,
+    smooth: float = 1e-3,
+    anchor: Tensor | None = None,
+    max_step: float = 0.3,
     damping: float = 1e-3,
     rtol: float = 1e-4,
     atol: float = 1e-14,
@@ -253,9 +256,10 @@ def gauss_newton(
     The frames are independent problems (at most 69 unknowns and 66 residuals), so every frame gets
     its own exact Gauss-Newton step from the analytic Jacobian of forward kinematics: a rotation
     increment ``R_j <- R_j exp(delta_j)`` moves a descendant joint ``k`` by
-    ``-[P_k - P_j]_x G_j delta_j``. The cost is the weighted squared joint error plus
-    ``prior * |log(R_start^T R)|^2`` per joint: directions the targets hardly see (a twist, the
-    redundancy of spine and collar) stay at the start instead of drifting from frame to frame.
+    ``-[P_k - P_j]_x G_j delta_j``. The cost is the weighted squared joint error plus, per joint,
+    ``prior * |log(R_anchor^T R)|^2`` and ``smooth * |log(N^T R)|^2`` with ``N`` the mean of the
+    neighbouring frames' rotations (from the previous iteration): directions the targets hardly see
+    (a twist, the redundancy of spine and collar) stay at the anchor and cannot flip between frames.
     Steps are damped (``damping`` times the mean curvature, adapted per frame: accepted steps lower
     it, rejected ones raise it); rotations that move no target (leaves) are not unknowns. Stops when
     no frame's cost falls by more than the fraction ``rtol`` in one iteration, or every frame's
@@ -263,7 +267,10 @@ def gauss_newton(
 
     Args:
         local (T, 22, 3, 3), trans (T, 3): the start; rest (22, 3); targets (T, 22, 3); weights (22,).
-        prior: m^2 per rad^2 (1e-3: turning a joint 1 rad away costs as much as 3.2 cm of error).
+        prior: m^2 per rad^2 (1e-4: turning a joint 1 rad away costs as much as 1 cm of error).
+        smooth: m^2 per rad^2 of a joint's rotation change against its neighbouring frames.
+        anchor (T, 22, 3, 3): what ``prior`` pulls towards (default: the start ``local``).
+        max_step: largest rotation of one joint in one iteration (rad).
     Returns:
         ``(local, trans, iterations)``.
     """
@@ -278,20 +285,37 @@ def gauss_newton(
     sw = weights[rows].sqrt()
     lam = torch.full((T,), damping, dtype=dtype)
     eye = torch.eye(n, dtype=dtype)
-    reg = torch.cat([torch.full((3 * nU,), prior, dtype=dtype), torch.zeros(3, dtype=dtype)])
-    start = local[:, unk].transpose(-1, -2)
+    reg = torch.cat([torch.full((3 * nU,), prior + smooth, dtype=dtype), torch.zeros(3, dtype=dtype)])
+    start = (local if anchor is None else anchor)[:, unk].transpose(-1, -2)
     Jac = torch.zeros(T, nR, nU + 1, 3, 3, dtype=dtype)  # (frame, target row, unknown block, row, col)
     Jac[:, torch.arange(nR), nU] = torch.eye(3, dtype=dtype)  # d joint / d trans
 
-    def evaluate(L, t):
+    def neighbours(L):
+        """Transposed mean rotation of each frame's neighbours, (T, nU, 3, 3); the end frames get
+        their constant-velocity prediction from the next two (no pull for steady motion)."""
+        Lu = L[:, unk]
+        if T < 3:
+            return (Lu.flip(0) if T == 2 else Lu).transpose(-1, -2)
+        N = _proj_so3(Lu[:-2] + Lu[2:])
+        first = Lu[1] @ Lu[2].transpose(-1, -2) @ Lu[1]
+        last = Lu[-2] @ Lu[-3].transpose(-1, -2) @ Lu[-2]
+        return torch.cat([first[None], N, last[None]]).transpose(-1, -2)
+
+    def evaluate(L, t, Nt):
         G, P = forward_kinematics(L, rest, PARENTS)
         P = P + t[:, None, :]
-        dev = rotmat_to_rotvec(start @ L[:, unk])  # (T, nU, 3) rotation away from the start
-        return G, P, dev, (weights * ((P - targets) ** 2).sum(-1)).sum(-1) + prior * (dev**2).sum((-1, -2))
+        dev = rotmat_to_rotvec(start @ L[:, unk])  # (T, nU, 3) rotation away from the anchor
+        dsm = rotmat_to_rotvec(Nt @ L[:, unk])  # ... and from the neighbours
+        data = (weights * ((P - targets) ** 2).sum(-1)).sum(-1)
+        return G, P, dev, dsm, data + prior * (dev**2).sum((-1, -2)) + smooth * (dsm**2).sum((-1, -2))
 
-    G, P, dev, c = evaluate(local, trans)
+    Nt = neighbours(local)
+    G, P, dev, dsm, c = evaluate(local, trans, Nt)
     it = 0
     for it in range(1, iters + 1):
+        if it > 1 and smooth > 0:  # the neighbours moved: re-evaluate the cost against them
+            Nt = neighbours(local)
+            G, P, dev, dsm, c = evaluate(local, trans, Nt)
         D = P[:, rows[pk]] - P[:, unk[pj]]  # (T, pairs, 3): target joint relative to its ancestor
         Gj = G[:, unk[pj]]  # (T, pairs, 3, 3)
         # d P_k / d delta_j = -[D]_x G_j: column c is -D x G_j[:, c]
@@ -300,20 +324,24 @@ def gauss_newton(
         r = ((P[:, rows] - targets[:, rows]) * sw[None, :, None]).reshape(T, 3 * nR)
         H = Jw.transpose(1, 2) @ Jw + torch.diag(reg)
         g = (Jw.transpose(1, 2) @ r[..., None])[..., 0]
-        g[:, : 3 * nU] += prior * dev.reshape(T, -1)  # d|dev|^2/2 ~ dev (first order)
+        g[:, : 3 * nU] += (prior * dev + smooth * dsm).reshape(T, -1)  # d|dev|^2/2 ~ dev (first order)
         scale = H.diagonal(dim1=1, dim2=2).mean(-1).clamp_min(1e-12)
         step = -torch.cholesky_solve(g[..., None], torch.linalg.cholesky(H + (lam * scale)[:, None, None] * eye))[..., 0]
+        rot = step[:, : 3 * nU].reshape(T, nU, 3)
+        ang = rot.norm(dim=-1, keepdim=True)
+        rot = rot * (max_step / ang.clamp_min(max_step)).clamp(max=1.0)  # a trust region: no leap to another basin
         dR = torch.eye(3, dtype=dtype).repeat(T, J, 1, 1)
-        dR[:, unk] = rotvec_to_rotmat(step[:, : 3 * nU].reshape(T, nU, 3))
+        dR[:, unk] = rotvec_to_rotmat(rot)
         L_new = local @ dR
         t_new = trans + step[:, 3 * nU :]
-        G_new, P_new, dev_new, c_new = evaluate(L_new, t_new)
+        G_new, P_new, dev_new, dsm_new, c_new = evaluate(L_new, t_new, Nt)
         ok = c_new < c
         local = torch.where(ok[:, None, None, None], L_new, local)
         trans = torch.where(ok[:, None], t_new, trans)
         G = torch.where(ok[:, None, None, None], G_new, G)
         P = torch.where(ok[:, None, None], P_new, P)
         dev = torch.where(ok[:, None, None], dev_new, dev)
+        dsm = torch.where(ok[:, None, None], dsm_new, dsm)
         lam = torch.where(ok, lam / 3.0, lam * 5.0).clamp(1e-9, 1e6)
         gain = ((c - torch.where(ok, c_new, c)) / c.clamp_min(atol)).max()
         c = torch.where(ok, c_new, c)
@@ -361,7 +389,8 @@ def solve_ik(
     shape_prior_weight: float = 1e-5,
     source_rotations: Tensor | None = None,
     source_mask: Tensor | None = None,
-    pose_prior: float = 1e-3,
+    pose_prior: float = 1e-4,
+    pose_smooth: float = 1e-3,
     chunk: int = 1024,
 ) -> IKResult:
     """Body-model parameters whose joints match ``targets`` (see the module docstring).
@@ -375,7 +404,8 @@ def solve_ik(
             (L-BFGS, poses fixed) and solve the poses again, ``shape_rounds`` times.
         source_rotations (T, 22, 3, 3), source_mask (22,) bool: the source joints' world
             rotations, to take twists and leaf rotations from (:func:`align_to_source`).
-        pose_prior: pull of each stage's start rotations (m^2 per rad^2, see :func:`gauss_newton`).
+        pose_prior, pose_smooth: pull towards the closed-form (or, with source rotations, the
+            source-aligned) pose and towards the neighbouring frames (m^2 per rad^2, :func:`gauss_newton`).
         chunk: frames per batch (bounds memory: ~35 kB per frame).
     """
     dtype = targets.dtype
@@ -386,23 +416,27 @@ def solve_ik(
     n_it = 0
     # stages: solve from the closed form; [take the source's twists, solve]; [refit the shape, solve] x rounds
     stages = ["init"] + (["source"] if source_rotations is not None else []) + (["shape"] * shape_rounds if refine_shape else [])
-    local = trans = None
+    local = trans = anchor = None
     for stage in stages:
         if stage == "shape":
             shape, trans = _refit_shape(model, shape, local, trans, targets, weights, shape_prior_weight)
         with torch.no_grad():
             rest = rest_joints(model, shape)
-            if stage == "source":
-                local = align_to_source(local, rest, source_rotations.to(dtype), source_mask)
+            if stage == "init":
+                starts = [init_pose(rest, targets[a : a + chunk], weights) for a in range(0, T, chunk)]
+                local, trans = torch.cat([s[0] for s in starts]), torch.cat([s[1] for s in starts])
+            if stage in ("init", "source"):
+                if stage == "source":
+                    local = align_to_source(local, rest, source_rotations.to(dtype), source_mask)
+                anchor = local  # the closed-form (or source-aligned) pose the prior keeps to
             Ls, ts = [], []
             for a in range(0, T, chunk):
                 X = targets[a : a + chunk]
-                if local is None:
-                    L0, t0 = init_pose(rest, X, weights)
-                else:  # warm start from the stage before
-                    L0, t0 = local[a : a + chunk], trans[a : a + chunk]
+                L0, t0 = local[a : a + chunk], trans[a : a + chunk]
                 if iters > 0:
-                    L0, t0, k = gauss_newton(L0, t0, rest, X, weights, iters=iters, prior=pose_prior)
+                    L0, t0, k = gauss_newton(
+                        L0, t0, rest, X, weights, iters=iters, prior=pose_prior, smooth=pose_smooth, anchor=anchor[a : a + chunk]
+                    )
                     n_it = max(n_it, k)
                 Ls.append(L0)
                 ts.append(t0)

@@ -142,10 +142,14 @@ def spine_targets(spine: np.ndarray, rest: np.ndarray) -> np.ndarray:
 
 
 def speeds(x: np.ndarray, fps: float) -> np.ndarray:
-    """Speed (m/s) of points (T, K, 3) by central differences (one-sided at the ends) -> (T, K)."""
+    """Speed (m/s) of points (T, K, 3): the slower of the backward and forward differences, so a
+    foot is still on the frame it lands and the frame it lifts. (T, K)."""
     if len(x) < 2:
         return np.zeros(x.shape[:-1])
-    return np.linalg.norm(np.gradient(x, axis=0), axis=-1) * fps
+    d = np.linalg.norm(np.diff(x, axis=0), axis=-1) * fps  # (T-1, K)
+    back = np.concatenate([d[:1], d])
+    fwd = np.concatenate([d, d[-1:]])
+    return np.minimum(back, fwd)
 
 
 def estimate_floor(heights: np.ndarray, speed: np.ndarray, max_speed: float = 0.2, fraction: float = 0.5) -> float:
@@ -255,6 +259,7 @@ def retarget(model: BodyModel, src: SourceClip, params: dict[str, Any] | None = 
         source_rotations=None if src.rotations is None or not p["source_twists"] else torch.from_numpy(src.rotations),
         source_mask=torch.from_numpy((kinds == DIRECT) & (np.arange(22) > 0)),
         pose_prior=p["pose_prior"],
+        pose_smooth=p["pose_smooth"],
     )
     # floor from the lowest foot contacts of the fitted body
     with torch.no_grad():

@@ -198,8 +198,13 @@ $defs:
       pose_prior:
         type: number
         minimum: 0
-        default: 1.0e-3
+        default: 1.0e-4
         description: "IK pull towards the closed-form (bone-direction) pose, m^2 per rad^2: keeps free directions (twists, spine-collar redundancy) from contorting to shave millimetres"
+      pose_smooth:
+        type: number
+        minimum: 0
+        default: 1.0e-3
+        description: "IK pull of each joint rotation towards its neighbouring frames, m^2 per rad^2: no flips between frames"
       source_twists:
         type: boolean
         default: true
@@ -221,8 +226,8 @@ $defs:
       contact_speed_mps:
         type: number
         exclusiveMinimum: 0
-        default: 0.2
-        description: contact labels need a joint slower than this
+        default: 0.35
+        description: contact labels need a joint slower than this (the slower of its backward and forward differences; a sprinting stance foot measures 0.2-0.4 m/s)
       contact_margin_m:
         type: number
         minimum: 0

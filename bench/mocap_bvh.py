@@ -60,7 +60,11 @@ def main() -> int:
     ap.add_argument("files", nargs="*", type=Path)
     ap.add_argument("--extra-path", help="site folder holding bvhio / pybvh")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for slahmr's forward kinematics")
     a = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(a.threads)
     if a.extra_path:
         sys.path.insert(0, a.extra_path)
     files = a.files or DEFAULT

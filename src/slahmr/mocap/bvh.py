@@ -1,9 +1,9 @@
 """BVH motion files: a small vectorised reader, forward kinematics and a writer.
 
-Why not a package: ``pybvh`` 0.9 refuses position channels on non-root joints (every
-Bandai-Namco joint has six channels), and ``bvhio`` 1.5 is correct but evaluates poses frame by
-frame in Python (~50x slower on the CMU files, see ``bench/mocap_bvh.py``) and pins ``pyglm``
-exactly. The format is small; this module reads it in one pass and does the kinematics for all
+Why not a package: ``pybvh`` 0.9 is as fast on the CMU files but refuses position channels on
+non-root joints (every Bandai-Namco joint has six channels), and ``bvhio`` 1.5 is correct but
+evaluates poses frame by frame in Python (19-50x slower, see ``bench/mocap_bvh.py`` and
+``docs/benchmarks.md``) and pins ``pyglm`` exactly. The format is small; this module reads it in one pass and does the kinematics for all
 frames at once with :func:`slahmr.body.kinematics.forward_kinematics`.
 
 Conventions (the common reading of the format, also Blender's and bvhio's):

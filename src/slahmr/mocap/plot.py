@@ -32,7 +32,8 @@ def plot_frame(store_path: str | os.PathLike, clip: str, frame: int, out: str | 
     fig = plt.figure(figsize=(13, 5))
     views = [("3d", None), ("front (x-z)", (0, 2)), ("side (y-z)", (1, 2))]
     centre = model[0]
-    half = max(1.0, float(np.nanmax(np.abs(np.vstack([model, src]) - centre)))) if np.isfinite(src).any() else 1.0
+    pts_all = np.vstack([model, src[np.isfinite(src).all(-1)]])
+    half = max(0.4, 0.55 * float(np.ptp(pts_all, axis=0).max()))
     for k, (title, axes) in enumerate(views):
         if axes is None:
             ax = fig.add_subplot(1, 3, k + 1, projection="3d")
@@ -56,7 +57,7 @@ def plot_frame(store_path: str | os.PathLike, clip: str, frame: int, out: str | 
             ax.scatter(*model[con].T, facecolors="none", edgecolors="k", s=60, label="contact")
             ax.set_xlim(centre[0] - half, centre[0] + half)
             ax.set_ylim(centre[1] - half, centre[1] + half)
-            ax.set_zlim(0, 2 * half)
+            ax.set_zlim(0, max(2 * half, float(pts_all[:, 2].max())))
             ax.set_xlabel("x")
             ax.set_ylabel("y")
             ax.set_zlabel("z")
@@ -76,6 +77,8 @@ def plot_frame(store_path: str | os.PathLike, clip: str, frame: int, out: str | 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(out, dpi=90)
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    fig.savefig(tmp, dpi=90)
     plt.close(fig)
+    os.replace(tmp, out)
     return out

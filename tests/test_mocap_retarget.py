@@ -263,6 +263,14 @@ def test_mocap_commands(tmp_path, capsys):
     assert main(["mocap", "plot", str(out), "take_1", "999", str(tmp_path / "g.png")]) == 1
     assert "frame 999 is out of range" in capsys.readouterr().err
     assert main(["mocap", "import", str(tmp_path / "none"), str(out), "--body", MODEL]) == 1
+    # an AMASS file: joints from the source body model
+    root, pose, trans, shape = synthetic_motion(T=25, fps=60.0)
+    poses = np.concatenate([root.numpy(), pose.reshape(25, 63).numpy(), np.zeros((25, 90))], 1)
+    npz = write_amass(tmp_path / "a_poses.npz", poses, trans.numpy(), np.r_[shape.numpy(), np.zeros(12)], 60)
+    capsys.readouterr()
+    assert main(["mocap", "import", str(npz), str(tmp_path / "amass.h5"), "--body", MODEL, "--source-body", MODEL]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("a_poses: frames=13") and float(line.split("mean_err_mm=")[1].split()[0]) < 1.0
 
 
 @pytest.mark.shared

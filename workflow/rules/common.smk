@@ -40,3 +40,18 @@ def keypoints_inputs(wildcards):
 
 def keypoints_params(wildcards):
     return PLAN.params_json("keypoints", wildcards.dataset, wildcards.seq)
+# ---- motion capture clip stores (offline: `snakemake mocap_all`) ----
+MOCAP_SOURCES = config["mocap"]["sources"]
+MOCAP_DIR = config["mocap"]["store_dir"] or f"{WORK}/mocap"
+
+
+def mocap_source(wildcards):
+    return MOCAP_SOURCES[wildcards.source]
+
+
+def mocap_params(wildcards):
+    return PLAN.global_params_json("mocap")
+
+
+def mocap_body(wildcards):
+    return PLAN.section_json("body")

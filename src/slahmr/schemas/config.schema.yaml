@@ -34,7 +34,25 @@ properties:
       fit: {$ref: "#/$defs/fit"}
       tracks: {$ref: "#/$defs/tracks"}
       keypoints: {$ref: "#/$defs/keypoints"}
+      mocap: {$ref: "#/$defs/mocap"}
   priors: {$ref: "#/$defs/priors"}
+  mocap:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      Motion-capture clip stores (an offline target, `snakemake mocap_all`; not part of the
+      default run). One store per source set: {store_dir}/{name}.h5.
+    properties:
+      sources:
+        type: object
+        default: {}
+        additionalProperties: {type: string}
+        description: "source set name -> BVH file or folder (searched recursively) or AMASS .npz, e.g. {cmu: ../shared/mocap/cmu}"
+      store_dir:
+        type: [string, "null"]
+        default: null
+        description: folder of the clip stores; null means {work_dir}/mocap
 
 $defs:
   priors:
@@ -404,3 +422,67 @@ $defs:
           device:
             enum: [cpu, cuda]
             default: cpu
+  mocap:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: retargeting of motion capture to the body model of the `body` section (`slahmr mocap import`, docs/mocap.md)
+    properties:
+      fps:
+        type: number
+        exclusiveMinimum: 0
+        default: 30
+        description: frame rate of the stored clips (slerp of local rotations, linear translations)
+      spine_weight:
+        type: number
+        minimum: 0
+        default: 0.5
+        description: IK weight of the pelvis/spine targets placed on the source spine (direct joints weigh 1)
+      ik_iters:
+        type: integer
+        minimum: 0
+        default: 10
+        description: Gauss-Newton iterations per frame (it also stops when no frame improves by 1e-4)
+      pose_prior:
+        type: number
+        minimum: 0
+        default: 1.0e-4
+        description: "IK pull towards the closed-form (bone-direction) pose, m^2 per rad^2: keeps free directions (twists, spine-collar redundancy) from contorting to shave millimetres"
+      pose_smooth:
+        type: number
+        minimum: 0
+        default: 1.0e-3
+        description: "IK pull of each joint rotation towards its neighbouring frames, m^2 per rad^2: no flips between frames"
+      source_twists:
+        type: boolean
+        default: true
+        description: take each segment's twist about its bone, and the rotations of head, wrists and toes, from the source's joint rotations (positions leave them free)
+      refine_shape:
+        type: boolean
+        default: true
+        description: after the bone-length shape fit, refit the shape to all joint errors and solve the poses again
+      shape_prior_weight:
+        type: number
+        minimum: 0
+        default: 0.1
+        description: weight of the body model's shape prior against mean squared errors in cm^2
+      floor_speed_mps:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.2
+        description: a foot joint slower than this counts for the floor estimate
+      contact_speed_mps:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.35
+        description: contact labels need a joint slower than this (the slower of its backward and forward differences; a sprinting stance foot measures 0.2-0.4 m/s)
+      contact_margin_m:
+        type: number
+        minimum: 0
+        default: 0.05
+        description: ankles and toe bases are in contact up to this far above their standing height over the floor
+      contact_height_m:
+        type: number
+        minimum: 0
+        default: 0.1
+        description: pelvis, knees and wrists are in contact below this height above the floor

@@ -179,3 +179,14 @@ def test_group_patterns_have_per_group_dims(tmp_path):
         artifacts.write(tmp_path / "g.h5", "_groups", _groups(**{"clips/b/mask": None}))
     with pytest.raises(ArtifactError, match=r"'clips/a/b/x' is not part of the _groups schema"):
         artifacts.write(tmp_path / "g.h5", "_groups", _groups(**{"clips/a/b/x": np.zeros((4, 3))}))  # * is one segment
+
+
+def test_written_files_have_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    p = _written(tmp_path)
+    mode = stat.S_IMODE(os.stat(p).st_mode)
+    mask = os.umask(0)
+    os.umask(mask)
+    assert mode == 0o666 & ~mask

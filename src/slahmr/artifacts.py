@@ -656,11 +656,18 @@ def write(
                 h.attrs[k] = json.dumps(v) if schema_attr(schema, k).type == "json" else v
             for k, v in prov.items():
                 h.attrs[k] = v
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; artifacts are ordinary files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def schema_attr(schema: Schema, name: str) -> Attr:

@@ -28,6 +28,7 @@ wildcard_constraints:
 include: "workflow/rules/frames.smk"
 include: "workflow/rules/tracks.smk"
 include: "workflow/rules/keypoints.smk"
+include: "workflow/rules/mocap.smk"
 
 
 rule all:

@@ -14,7 +14,7 @@ ENV = "../../envs/slahmr.yaml"
 
 
 def final_targets():
-    """Targets of the default run: keypoints.h5 per sequence with tracker output, else frames.h5."""
+    """Targets of the default run: see slahmr.pipeline.Plan.final_targets."""
     return PLAN.final_targets()
 
 
@@ -55,3 +55,18 @@ def mocap_params(wildcards):
 
 def mocap_body(wildcards):
     return PLAN.section_json("body")
+def cameras_inputs(wildcards):
+    """frames.h5, plus tracks.h5 (person masks, shots) when the sequence has a tracker output."""
+    d, s = wildcards.dataset, wildcards.seq
+    inputs = {"frames": PLAN.artifact("frames", d, s)}
+    if PLAN.tracks_source(d, s) is not None:
+        inputs["tracks"] = PLAN.artifact("tracks", d, s)
+    return inputs
+
+
+def cameras_params(wildcards):
+    return PLAN.params_json("cameras", wildcards.dataset, wildcards.seq, wildcards.chunk)
+
+
+def cameras_tracks_arg(wildcards, input):
+    return f"--tracks '{input.tracks}'" if "tracks" in input.keys() else ""

@@ -29,6 +29,8 @@ include: "workflow/rules/frames.smk"
 include: "workflow/rules/tracks.smk"
 include: "workflow/rules/keypoints.smk"
 include: "workflow/rules/mocap.smk"
+include: "workflow/rules/fit.smk"
+include: "workflow/rules/evaluate.smk"
 
 
 rule all:

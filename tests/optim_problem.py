@@ -5,6 +5,7 @@ import math
 import numpy as np
 import torch
 
+from slahmr import artifacts
 from slahmr.geometry import project, rotmat_to_rotvec, rotvec_to_rotmat, transform_points
 from slahmr.optim.scene import Chunk
 from toy_body import ToyBody
@@ -60,3 +61,47 @@ def _make_problem(B, T, sfm_scale, seed, speed):
     )
     truth = {"root": root, "trans": trans, "pose": pose, "shape": shape, "joints": body.joints(root, pose, trans, shape[:, None])}
     return chunk, truth, body
+
+
+def write_chunk_artifacts(tmp_path, chunk, drop_track=None, frame_dir="frames"):
+    """frames/tracks/keypoints/cameras artifacts of a problem (the chunk is frames 5..T+4)."""
+    B, T = chunk.B, chunk.T
+    N = T + 5  # the sequence is longer than the chunk: the chunk is frames 5..T+4
+    fi = np.arange(5, 5 + T)
+    artifacts.write(
+        tmp_path / "frames.h5", "frames",
+        {"file_name": [f"{i:06d}.jpg" for i in range(N)], "source_index": np.arange(N), "source_name": [str(i) for i in range(N)],
+         "timestamp": np.arange(N) / 30.0, "image_size": np.tile([640, 480], (N, 1))},
+        {"fps": 30.0, "source_fps": 30.0, "source": "x", "source_kind": "images", "source_width": 640, "source_height": 480,
+         "rotation_deg": 0, "scale": 1.0, "width": 640, "height": 480, "frame_dir": frame_dir},
+    )
+
+    def seq(x, fill=0.0):
+        out = np.full((B, N) + tuple(x.shape[2:]), fill, dtype=np.float32)
+        out[:, fi] = x.numpy()
+        return out
+
+    vis = np.full((B, N), -1, np.int8)
+    vis[:, fi] = 1
+    if drop_track is not None:
+        vis[drop_track, fi[10:]] = -1  # too short inside the chunk
+    artifacts.write(
+        tmp_path / "tracks.h5", "tracks",
+        {"track_ids": chunk.track_ids, "vis": vis, "boxes": np.zeros((B, N, 4), np.float32), "root_orient": seq(chunk.cam_root_orient),
+         "pose_body": seq(chunk.cam_pose_body), "betas": np.zeros((B, N, 10), np.float32), "cam_trans": seq(chunk.cam_trans),
+         "interpolated": np.zeros((B, N), bool), "shot": np.zeros(N, np.int32)},
+        {"source_format": "synth", "source": "x", "focal": 500.0, "width": 640, "height": 480, "selection": {}, "warnings": []},
+    )
+    artifacts.write(
+        tmp_path / "keypoints.h5", "keypoints",
+        {"track_ids": chunk.track_ids, "keypoints": seq(chunk.keypoints)},
+        {"source_format": "synth", "source": "x", "conf_threshold": 0.4, "warnings": []},
+    )
+    artifacts.write(
+        tmp_path / "cameras.h5", "cameras",
+        {"frame_index": fi, "R_w2c": chunk.cam_R.numpy(), "t_w2c": chunk.cam_t.numpy(), "intrins": chunk.intrins.numpy(),
+         "status": np.zeros(T, np.int8)},
+        {"method": "ground_truth", "units": "sfm", "opt_scale": True, "status_names": artifacts.CAMERA_STATUS,
+         "diagnostics": {}, "width": 640, "height": 480},
+    )
+    return {k: tmp_path / f"{k}.h5" for k in ("frames", "tracks", "keypoints", "cameras")}

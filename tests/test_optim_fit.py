@@ -2,55 +2,11 @@
 
 import numpy as np
 import pytest
-import torch
 
-from slahmr import InputError, artifacts
+from slahmr import InputError
 from slahmr.optim.fit import run_fit
-from optim_problem import make_problem
+from optim_problem import make_problem, write_chunk_artifacts
 from toy_body import IdentityPosePrior
-
-
-def _write_inputs(tmp_path, chunk, drop_track=None):
-    B, T = chunk.B, chunk.T
-    N = T + 5  # the sequence is longer than the chunk: the chunk is frames 5..T+4
-    fi = np.arange(5, 5 + T)
-    artifacts.write(
-        tmp_path / "frames.h5", "frames",
-        {"file_name": [f"{i:06d}.jpg" for i in range(N)], "source_index": np.arange(N), "source_name": [str(i) for i in range(N)],
-         "timestamp": np.arange(N) / 30.0, "image_size": np.tile([640, 480], (N, 1))},
-        {"fps": 30.0, "source_fps": 30.0, "source": "x", "source_kind": "images", "source_width": 640, "source_height": 480,
-         "rotation_deg": 0, "scale": 1.0, "width": 640, "height": 480, "frame_dir": "frames"},
-    )
-
-    def seq(x, fill=0.0):
-        out = np.full((B, N) + tuple(x.shape[2:]), fill, dtype=np.float32)
-        out[:, fi] = x.numpy()
-        return out
-
-    vis = np.full((B, N), -1, np.int8)
-    vis[:, fi] = 1
-    if drop_track is not None:
-        vis[drop_track, fi[10:]] = -1  # too short inside the chunk
-    artifacts.write(
-        tmp_path / "tracks.h5", "tracks",
-        {"track_ids": chunk.track_ids, "vis": vis, "boxes": np.zeros((B, N, 4), np.float32), "root_orient": seq(chunk.cam_root_orient),
-         "pose_body": seq(chunk.cam_pose_body), "betas": np.zeros((B, N, 10), np.float32), "cam_trans": seq(chunk.cam_trans),
-         "interpolated": np.zeros((B, N), bool), "shot": np.zeros(N, np.int32)},
-        {"source_format": "synth", "source": "x", "focal": 500.0, "width": 640, "height": 480, "selection": {}, "warnings": []},
-    )
-    artifacts.write(
-        tmp_path / "keypoints.h5", "keypoints",
-        {"track_ids": chunk.track_ids, "keypoints": seq(chunk.keypoints)},
-        {"source_format": "synth", "source": "x", "conf_threshold": 0.4, "warnings": []},
-    )
-    artifacts.write(
-        tmp_path / "cameras.h5", "cameras",
-        {"frame_index": fi, "R_w2c": chunk.cam_R.numpy(), "t_w2c": chunk.cam_t.numpy(), "intrins": chunk.intrins.numpy(),
-         "status": np.zeros(T, np.int8)},
-        {"method": "ground_truth", "units": "sfm", "opt_scale": True, "status_names": artifacts.CAMERA_STATUS,
-         "diagnostics": {}, "width": 640, "height": 480},
-    )
-    return {k: tmp_path / f"{k}.h5" for k in ("frames", "tracks", "keypoints", "cameras")}
 
 
 PARAMS = {"dtype": "float64", "stage1": {"steps": 5}, "stage2": {"steps": 8, "weights": {"pose_prior": 0.001}}}
@@ -58,7 +14,7 @@ PARAMS = {"dtype": "float64", "stage1": {"steps": 5}, "stage2": {"steps": 8, "we
 
 def test_fit_stages_1_and_2_write_valid_artifacts(tmp_path):
     chunk, truth, body = make_problem(B=2, T=30, sfm_scale=2.0, speed=0.0)
-    paths = _write_inputs(tmp_path, chunk)
+    paths = write_chunk_artifacts(tmp_path, chunk)
     models = (body, IdentityPosePrior(sigma=10.0))
     s1 = run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=PARAMS, models=models)
     assert s1.dims == {"B": 2, "T": 30}
@@ -82,7 +38,7 @@ def test_fit_stages_1_and_2_write_valid_artifacts(tmp_path):
 
 def test_short_tracks_are_dropped_with_a_reason(tmp_path):
     chunk, _, body = make_problem(B=2, T=30)
-    paths = _write_inputs(tmp_path, chunk, drop_track=1)
+    paths = write_chunk_artifacts(tmp_path, chunk, drop_track=1)
     s1 = run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=PARAMS, models=(body, IdentityPosePrior()))
     assert s1["track_ids"].tolist() == ["000"]
     assert "001" in s1.attrs["dropped_tracks"]
@@ -90,7 +46,7 @@ def test_short_tracks_are_dropped_with_a_reason(tmp_path):
 
 def test_no_usable_track_is_a_clear_error(tmp_path):
     chunk, _, body = make_problem(B=1, T=15)  # 15 detected frames <= 20
-    paths = _write_inputs(tmp_path, chunk)
+    paths = write_chunk_artifacts(tmp_path, chunk)
     with pytest.raises(InputError, match="no track has more than 20 detected frames"):
         run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=PARAMS, models=(body, IdentityPosePrior()))
     assert not (tmp_path / "stage1.h5").exists()

@@ -19,6 +19,9 @@ from . import SlahmrError, __version__
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "fit": ("slahmr.optim.fit", "optimise one chunk: stage 1 (root fit) or stage 2 (smooth fit) -> stage<N>.h5"),
+    "evaluate": ("slahmr.evaluation.run", "metrics of every phase of one chunk against its ground truth -> evaluate.h5"),
+    "export": ("slahmr.evaluation.export_cli", "world_results.npz per phase, BVH and the overlay video of one chunk"),
     "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),
     "tracks": ("slahmr.tracks", "import PHALP / 4D-Humans / track_preds tracks onto the frames -> tracks.h5"),
     "keypoints": ("slahmr.keypoints", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),

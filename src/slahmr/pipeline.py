@@ -24,6 +24,9 @@ from .config import dataset_step_params, step_params, validate_config
 from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
 
 PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
+PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
+FIT_STAGES = (1, 2)  # the stages the default run fits (stage 3 joins when its rule exists)
+EXPORT_PHASES = ("init", "stage1", "stage2")
 
 
 class Plan:
@@ -80,14 +83,63 @@ class Plan:
         return out
 
     def final_targets(self) -> list[str]:
-        """The default run's targets: keypoints.h5 of every sequence that has a tracker output,
-        frames.h5 of the others (no tracker runs inside slahmr: run PHALP / 4D-Humans first)."""
+        """The default run's targets, per dataset: the report (``results/<dataset>/metrics.md``) when
+        sequences have ground truth, and the exports of every chunk of every sequence with a tracker
+        output; frames.h5 of sequences without one (slahmr imports PHALP / 4D-Humans results, it does
+        not run a tracker)."""
         out = []
         for ds in self.datasets():
+            evaluated = False
             for s in self.sequences(ds):
-                has_tracks = self.tracks_source(ds, s.name) is not None
-                out.append(self.artifact("keypoints" if has_tracks else "frames", ds, s.name))
+                if self.tracks_source(ds, s.name) is None:
+                    out.append(self.artifact("frames", ds, s.name))
+                    continue
+                for c in self.chunks(ds, s.name):
+                    out.append(self.export_marker(ds, s.name, c))
+                    evaluated |= self.has_ground_truth(ds, s.name)
+            if evaluated:
+                out.append(self.report_target(ds))
         return out
+
+    def export_dir(self, dataset: str, seq: str, chunk: str) -> str:
+        return str(self.results_dir / dataset / seq / chunk)
+
+    def export_marker(self, dataset: str, seq: str, chunk: str) -> str:
+        """The export rule's main output (the last stage's world_results.npz)."""
+        return str(Path(self.export_dir(dataset, seq, chunk)) / f"world_results_stage{FIT_STAGES[-1]}.npz")
+
+    def report_target(self, dataset: str) -> str:
+        return str(self.results_dir / dataset / "metrics.md")
+
+    def evaluated_chunks(self, dataset: str) -> list[str]:
+        """evaluate.h5 of every chunk of every sequence with tracks and ground truth."""
+        return [
+            self.artifact("evaluate", dataset, s.name, c)
+            for s in self.sequences(dataset)
+            if self.tracks_source(dataset, s.name) is not None and self.has_ground_truth(dataset, s.name)
+            for c in self.chunks(dataset, s.name)
+        ]
+
+    def has_ground_truth(self, dataset: str, seq: str) -> bool:
+        return self.adapter(dataset).has_ground_truth(self.sequence(dataset, seq))
+
+    def ground_truth_files(self, dataset: str, seq: str) -> list[str]:
+        """Files the ground truth is read from (inputs of the evaluate rule)."""
+        return [str(p) for p in self.adapter(dataset).ground_truth_files(self.sequence(dataset, seq))]
+
+    def dataset_spec_json(self, dataset: str) -> str:
+        """The dataset's validated config entry (what ``slahmr evaluate`` rebuilds the adapter from)."""
+        return canonical_json(self.adapter(dataset).spec)
+
+    def stage_inputs(self, dataset: str, seq: str, chunk: str, stage: int) -> dict[str, str]:
+        out = {k: self.artifact(k, dataset, seq) for k in ("frames", "tracks", "keypoints")}
+        out["cameras"] = self.artifact("cameras", dataset, seq, chunk)
+        if stage > 1:
+            out["init"] = self.artifact(f"stage{stage - 1}", dataset, seq, chunk)
+        return out
+
+    def stage_artifacts(self, dataset: str, seq: str, chunk: str) -> dict[str, str]:
+        return {f"stage{k}": self.artifact(f"stage{k}", dataset, seq, chunk) for k in FIT_STAGES}
 
     # ---- inputs and parameters -------------------------------------------------------------
 

@@ -1,7 +1,7 @@
 # Shared set-up: config validation, the plan, wildcard constraints and input functions.
 from snakemake.utils import validate
 
-from slahmr.pipeline import Plan
+from slahmr.pipeline import FIT_STAGES, Plan
 
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -55,3 +55,59 @@ def mocap_params(wildcards):
 
 def mocap_body(wildcards):
     return PLAN.section_json("body")
+
+
+# ---- fits, evaluation, exports and report ----
+RESULTS = str(PLAN.results_dir)
+LAST_STAGE = f"stage{FIT_STAGES[-1]}"
+
+
+def stage1_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 1)
+
+
+def stage2_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 2)
+
+
+def fit_params(wildcards):
+    return PLAN.params_json("fit", wildcards.dataset)
+
+
+def body_section(wildcards):
+    return PLAN.section_json("body")
+
+
+def priors_section(wildcards):
+    return PLAN.section_json("priors")
+
+
+def dataset_spec(wildcards):
+    return PLAN.dataset_spec_json(wildcards.dataset)
+
+
+def evaluate_params(wildcards):
+    return PLAN.params_json("evaluate", wildcards.dataset)
+
+
+def stage_args(wildcards):
+    arts = PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk)
+    return " ".join(f"--{k} {v}" for k, v in arts.items())
+
+
+def evaluate_inputs(wildcards):
+    d, s, c = wildcards.dataset, wildcards.seq, wildcards.chunk
+    out = {"frames": PLAN.artifact("frames", d, s), "keypoints": PLAN.artifact("keypoints", d, s)}
+    out.update(PLAN.stage_artifacts(d, s, c))
+    out["gt"] = PLAN.ground_truth_files(d, s)
+    return out
+
+
+def export_inputs(wildcards):
+    out = {"frames": PLAN.artifact("frames", wildcards.dataset, wildcards.seq)}
+    out.update(PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk))
+    return out
+
+
+def report_inputs(wildcards):
+    return PLAN.evaluated_chunks(wildcards.dataset)

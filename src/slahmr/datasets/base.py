@@ -234,6 +234,15 @@ class Adapter(ABC):
         """Known intrinsics in source pixels, or None for the default camera."""
         return None
 
+    def has_ground_truth(self, seq: Sequence) -> bool:
+        """Whether the sequence can be evaluated (cheap: asked when the workflow is built)."""
+        files = self.ground_truth_files(seq)
+        return bool(files) if files else self.ground_truth(seq) is not None
+
+    def ground_truth_files(self, seq: Sequence) -> list[Path]:
+        """The files the ground truth is read from, when the adapter can list them (else [])."""
+        return []
+
     def ground_truth(self, seq: Sequence) -> "GroundTruth | None":
         """Ground truth for evaluation, or None when the dataset has none."""
         return None

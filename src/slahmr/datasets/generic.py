@@ -179,6 +179,10 @@ class GenericAdapter(Adapter):
             return Intrinsics(read_intrinsics_txt(paths.intrinsics), str(paths.intrinsics))
         return None
 
+    def ground_truth_files(self, seq: Sequence) -> list[Path]:
+        paths: GenericPaths = seq.extra["paths"]
+        return [p for p in (paths.gt, paths.cameras_gt, paths.meta) if p.is_file()] if paths.gt.is_file() else []
+
     def ground_truth(self, seq: Sequence) -> GroundTruth | None:
         """gt.npz, with the cameras and intrinsics of cameras_gt.npz (row i = source frame i) taken at
         the GT rows' ``frame_index``; fps from gt.npz, else meta.json."""

@@ -36,7 +36,7 @@ def resolve_protocol(joints: str, body_model: str, h36m_regressor: str | None) -
         return "h36m14" if mesh and h36m_regressor else "smpl22-eval14"
     if joints == "h36m14" and not (mesh and h36m_regressor):
         raise InputError(
-            f"joints protocol h36m14 needs an SMPL/SMPL-H body model and steps.evaluate.h36m_regressor "
+            f"joints protocol h36m14 needs an SMPL/SMPL-H body model and body.h36m_regressor "
             f"(got body model {body_model!r}, regressor {h36m_regressor!r})"
         )
     if joints not in PROTOCOLS:

@@ -241,11 +241,18 @@ $defs:
         default: auto
         description: >
           evaluation joints; auto = h36m14 (the official H36M-regressor protocol) when the body model is
-          SMPL/SMPL-H and h36m_regressor is set, otherwise smpl22-eval14 (14 of the 22 SMPL joints)
-      h36m_regressor:
-        type: [string, "null"]
-        default: null
-        description: path of J_regressor_h36m.npy (17 x 6890), for the h36m14 protocol
+          SMPL/SMPL-H and body.h36m_regressor is set, otherwise smpl22-eval14 (14 of the 22 SMPL joints)
+      gt_smpl_models:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: >
+          gendered SMPL model files (.pkl) that turn ground-truth SMPL parameters (EgoBody, 3DPW)
+          into joints; never downloaded. The H36M regressor is body.h36m_regressor.
+        properties:
+          male: {type: [string, "null"], default: null}
+          female: {type: [string, "null"], default: null}
+          neutral: {type: [string, "null"], default: null}
   fit_weight:
     type: number
     minimum: 0

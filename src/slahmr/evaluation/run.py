@@ -1,0 +1,244 @@
+"""``slahmr evaluate``: evaluate every phase of one chunk from the stage artifacts.
+
+Phases (the paper's ablation, Table 1):
+
+* ``PHALP+``: the tracker's camera-frame people, identity cameras (``stage1.h5`` baseline);
+* ``PHALP+ w/ SfM``: the tracker's people placed with the estimated cameras at alpha = 1;
+* ``stage 1``, ``stage 2 (w/o last stage)``, ``stage 3 (full system)``: the fits.
+
+Ground truth comes from the dataset adapter (``docs/datasets.md``), re-indexed to the chunk's
+extracted frames; its 2D keypoints (or boxes) are scaled to the extracted frames for the
+association with the predicted tracks' keypoints (``keypoints.h5``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import InputError, artifacts
+from ..config import parse_params_arg, section_params, step_params
+from .evaluate import PAPER_PHASES, ChunkEvaluation, EvalParams, GroundTruth, PhasePrediction, evaluate_chunk
+from .joints import eval14_from_smpl22, resolve_protocol
+
+log = logging.getLogger(__name__)
+
+# phase name -> (stage artifact, joints dataset, uses the estimated cameras)
+PHASES: dict[str, tuple[str, str, bool]] = {
+    PAPER_PHASES[0]: ("stage1", "baseline/phalp_joints", False),
+    PAPER_PHASES[1]: ("stage1", "baseline/init_joints", True),
+    PAPER_PHASES[2]: ("stage1", "joints", True),
+    PAPER_PHASES[3]: ("stage2", "joints", True),
+    PAPER_PHASES[4]: ("stage3", "joints", True),
+}
+# phase name -> (stage artifact, prefix of its parameters) for protocols that need the mesh
+_PHASE_PARAMS = {
+    PAPER_PHASES[1]: ("stage1", "baseline/init_"),
+    PAPER_PHASES[2]: ("stage1", ""),
+    PAPER_PHASES[3]: ("stage2", ""),
+    PAPER_PHASES[4]: ("stage3", ""),
+}
+
+
+def _fallbacks(art: artifacts.Artifact) -> tuple[str, ...]:
+    return tuple(str(f) for f in art.attrs.get("flags", []))
+
+
+def phase_predictions(
+    stages: Mapping[str, artifacts.Artifact], protocol: str, body=None
+) -> tuple[dict[str, PhasePrediction], list[str], np.ndarray]:
+    """Phase predictions from the stage artifacts that exist (``stages``: name -> artifact).
+
+    Returns ``(phases, track_ids, frame_index)``; joints follow ``protocol`` (``h36m14`` needs a
+    body model with an H36M regressor and recomputes the joints from the stored parameters).
+    """
+    s1 = stages["stage1"]
+    ids = [str(x) for x in s1["track_ids"]]
+    fi = np.asarray(s1["frame_index"])
+    mask = np.asarray(s1["vis"]) >= 0
+    out: dict[str, PhasePrediction] = {}
+    for name, (stage, key, cams) in PHASES.items():
+        art = stages.get(stage)
+        if art is None:
+            continue
+        if [str(x) for x in art["track_ids"]] != ids or not np.array_equal(art["frame_index"], fi):
+            raise InputError(f"{art.path}: tracks or frames differ from {s1.path}")
+        if protocol == "h36m14" and name != PAPER_PHASES[0]:
+            joints = _h36m_from_params(art, _PHASE_PARAMS[name][1], body)
+        elif protocol == "h36m14":
+            joints = None  # the camera-frame baseline is evaluated with its stored joints only in eval14
+        else:
+            joints = eval14_from_smpl22(np.asarray(art[key]))
+        if joints is None:
+            out[name] = PhasePrediction(None, None, failed="h36m14 needs the tracker's camera-frame parameters")
+            continue
+        alpha = float(art["alpha"]) if key == "joints" else 1.0
+        cam_R = np.asarray(art["cam_R"]) if cams else None
+        cam_t = (np.asarray(art["cam_t"]) / (alpha if key != "joints" else 1.0)) if cams else None
+        out[name] = PhasePrediction(joints, mask, cam_R, cam_t, alpha, _fallbacks(art) if key == "joints" else ())
+    return out, ids, fi
+
+
+def _h36m_from_params(art: artifacts.Artifact, prefix: str, body) -> np.ndarray:
+    import torch
+
+    if body is None or not hasattr(body, "h36m_joints"):
+        raise InputError("the h36m14 protocol needs the SMPL/SMPL-H body backend with body.h36m_regressor")
+    t = lambda k: torch.as_tensor(np.asarray(art[k]), dtype=torch.float64)  # noqa: E731
+    with torch.no_grad():
+        j = body.to(torch.float64).h36m_joints(t(f"{prefix}root_orient"), t(f"{prefix}pose_body"), t(f"{prefix}trans"), t("shape")[:, None])
+    return j.numpy()
+
+
+def chunk_ground_truth(
+    gt_seq, frames: artifacts.Artifact, frame_index: np.ndarray, protocol: str, smpl_joints=None
+) -> GroundTruth:
+    """The dataset's ground truth on the chunk's frames, in the evaluation's form.
+
+    ``gt_seq`` is a :class:`slahmr.datasets.ground_truth.GroundTruth` (source-frame rows).
+    """
+    src = np.asarray(frames["source_index"])[frame_index]
+    g = gt_seq.on_frames(src)
+    joints22 = g.joints(smpl_joints)
+    if protocol == "h36m14":
+        if smpl_joints is None or not hasattr(smpl_joints, "h36m"):
+            raise InputError("the h36m14 protocol needs ground-truth SMPL parameters and the gendered SMPL models")
+        joints = smpl_joints.h36m(g.smpl)
+    else:
+        joints = eval14_from_smpl22(joints22)
+    scale = float(frames.attrs["scale"])
+    if g.keypoints2d is not None:
+        kp = np.asarray(g.keypoints2d, np.float64).copy()
+        kp[..., :2] *= scale
+    elif g.boxes is not None:  # two corner "keypoints" give the same box
+        b = np.asarray(g.boxes, np.float64) * scale
+        ok = (b[..., 2] > b[..., 0]) & (b[..., 3] > b[..., 1])
+        kp = np.stack([np.stack([b[..., 0], b[..., 1], ok], -1), np.stack([b[..., 2], b[..., 3], ok], -1)], -2)
+    else:
+        raise InputError("ground truth has neither 2D keypoints nor boxes: predicted tracks cannot be associated")
+    cam_R = cam_t = None
+    if g.cameras is not None:
+        cam_R, cam_t = np.asarray(g.cameras.R_w2c), np.asarray(g.cameras.t_w2c)
+    up = (0.0, -1.0, 0.0)
+    if g.floor_plane is not None:
+        up = tuple(float(x) for x in np.asarray(g.floor_plane)[:3])
+    valid = np.asarray(g.valid, bool) & np.isin(src, gt_seq.frame_index)[None]
+    return GroundTruth(joints=joints, valid=valid, keypoints=kp, cam_R=cam_R, cam_t=cam_t, person_ids=tuple(g.person_ids), up=up)
+
+
+class GenderedSMPL:
+    """Ground-truth joints from SMPL parameters with the gendered SMPL models (EgoBody, 3DPW)."""
+
+    def __init__(self, models: Mapping[str, str | None], h36m_regressor: str | None = None):
+        self.paths = {k: v for k, v in models.items() if v}
+        self.h36m_regressor = h36m_regressor
+        self._cache: dict[str, Any] = {}
+
+    def _model(self, gender: str):
+        import torch
+
+        from ..body.smpl_body import SMPLBody
+
+        g = gender if gender in self.paths else "neutral"
+        if g not in self.paths:
+            raise InputError(f"ground truth needs the {gender} SMPL model: set steps.evaluate.gt_smpl_models.{gender}")
+        if g not in self._cache:
+            self._cache[g] = SMPLBody.from_files(self.paths[g], "smpl", g, 10, self.h36m_regressor, dtype=torch.float64)
+        return self._cache[g]
+
+    def _run(self, smpl, fn: str) -> np.ndarray:
+        import torch
+
+        out = []
+        for p, gender in enumerate(smpl.genders):
+            m = self._model(gender)
+            t = lambda a: torch.as_tensor(np.asarray(a[p]), dtype=torch.float64)  # noqa: E731
+            with torch.no_grad():
+                out.append(getattr(m, fn)(t(smpl.root_orient), t(smpl.pose_body), t(smpl.trans), t(smpl.betas)).numpy())
+        return np.stack(out)
+
+    def __call__(self, smpl) -> np.ndarray:
+        return self._run(smpl, "joints")
+
+    def h36m(self, smpl) -> np.ndarray:
+        return self._run(smpl, "h36m_joints")
+
+
+def evaluate_files(
+    *,
+    dataset_spec: Mapping[str, Any],
+    seq: str,
+    chunk: str,
+    frames: str | Path,
+    keypoints: str | Path,
+    stages: Mapping[str, str | Path],
+    out: str | Path,
+    params: Mapping[str, Any] | None = None,
+    body_cfg: Mapping[str, Any] | None = None,
+) -> ChunkEvaluation:
+    """Evaluate one chunk and write ``evaluate.h5``. ``stages``: stage name -> artifact path."""
+    import torch
+
+    from ..datasets import get_adapter
+
+    torch.set_num_threads(1)  # tiny Umeyama fits: threading only adds synchronisation
+    p = step_params("evaluate", params)
+    body_p = section_params("body", body_cfg or {})
+    protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
+    body = None
+    if protocol == "h36m14":
+        from ..body import load_body_model
+
+        body = load_body_model(body_p)
+    arts = {k: artifacts.read(v, k) for k, v in stages.items() if v}
+    fr = artifacts.read(frames, "frames")
+    phases, ids, fi = phase_predictions(arts, protocol, body)
+    adapter = get_adapter(dataset_spec)
+    gt_seq = adapter.ground_truth(adapter.sequence(seq))
+    if gt_seq is None:
+        raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
+    smpl = GenderedSMPL(p["gt_smpl_models"], body_p["h36m_regressor"]) if gt_seq.smpl is not None else None
+    gt = chunk_ground_truth(gt_seq, fr, fi, protocol, smpl)
+    kps = artifacts.read(keypoints, "keypoints")
+    rows = {str(t): i for i, t in enumerate(kps["track_ids"])}
+    missing = [t for t in ids if t not in rows]
+    if missing:
+        raise InputError(f"{keypoints}: no keypoints for the fitted tracks {missing}")
+    pkp = np.asarray(kps["keypoints"])[[rows[t] for t in ids]][:, fi]
+    det = np.asarray(arts["stage1"]["vis"]) == 1
+    ev = evaluate_chunk(
+        phases, gt, pkp, dataset=dataset_spec["name"], seq=seq, chunk=chunk, fps=float(fr.attrs["fps"]),
+        protocol=protocol, params=EvalParams.from_dict(p), track_ids=ids, pred_keypoint_valid=det,
+    )
+    ev.save(out, params={"evaluate": p, "body": body_p}, inputs={"frames": frames, "keypoints": keypoints, **{k: v for k, v in stages.items() if v}})
+    return ev
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("--dataset-spec", required=True, help="the dataset's config entry as JSON (or @file)")
+    ap.add_argument("--seq", required=True)
+    ap.add_argument("--chunk", required=True)
+    ap.add_argument("--frames", required=True, help="frames.h5")
+    ap.add_argument("--keypoints", required=True, help="keypoints.h5")
+    ap.add_argument("--stage1", required=True)
+    ap.add_argument("--stage2")
+    ap.add_argument("--stage3")
+    ap.add_argument("--out", required=True, help="evaluate.h5")
+    ap.add_argument("--params", help="steps.evaluate as JSON (or @file)")
+    ap.add_argument("--body", help="the body section as JSON (or @file)")
+
+
+def run(args) -> int:
+    ev = evaluate_files(
+        dataset_spec=parse_params_arg(args.dataset_spec), seq=args.seq, chunk=args.chunk, frames=args.frames,
+        keypoints=args.keypoints, stages={"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3},
+        out=args.out, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body),
+    )
+    for r in ev.rows:
+        print(f"{r['phase']}: W-MPJPE={r.get('w_mpjpe_mm', float('nan')):.1f} WA-MPJPE={r.get('wa_mpjpe_mm', float('nan')):.1f} "
+              f"PA-MPJPE={r.get('pa_mpjpe_mm', float('nan')):.1f} mm")
+    return 0

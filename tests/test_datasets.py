@@ -201,7 +201,10 @@ def test_video_official_layout_with_pkl_and_shots(tmp_path):
     p = plan.params("tracks", "c", "park")
     assert p["format"] == "track_preds" and p["shots"].endswith("park.json") and p["chunks"] == ["shot-0", "shot-1"]
     assert plan.tracks_inputs("c", "park")["shots"].endswith("park.json")
-    assert plan.final_targets()[0].endswith("c/park/keypoints.h5")
+    targets = plan.final_targets()  # exports of every chunk; no report (no ground truth)
+    assert targets[0].endswith("results/c/park/shot-0/world_results_stage2.npz")
+    assert targets[1].endswith("results/c/park/shot-1/world_results_stage2.npz")
+    assert not any(t.endswith("metrics.md") for t in targets)
 
 
 # ---- generic ---------------------------------------------------------------------------------

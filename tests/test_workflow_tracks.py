@@ -35,13 +35,15 @@ def _dataset(tmp_path):
 
 
 def _smk(cfg, *args):
-    return subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", str(cfg), *args],
+    # --configfile takes several values: targets and options go before it
+    return subprocess.run([sys.executable, "-m", "snakemake", *args, "--cores", "2", "--configfile", str(cfg)],
                           cwd=REPO, capture_output=True, text=True)
 
 
 def test_generic_dataset_through_frames_tracks_keypoints(tmp_path, capsys):
     cfg = _dataset(tmp_path)
-    run = _smk(cfg)
+    targets = [str(tmp_path / "work" / "demo" / s / "keypoints.h5") for s in ("walk", "clip")]
+    run = _smk(cfg, *targets)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     work = tmp_path / "work" / "demo"
     tr = artifacts.read(work / "walk" / "tracks.h5", "tracks")
@@ -57,13 +59,13 @@ def test_generic_dataset_through_frames_tracks_keypoints(tmp_path, capsys):
     for step in ("tracks", "keypoints"):
         assert (tmp_path / "work" / "logs" / "demo" / "walk" / f"{step}.log").is_file()
         assert (tmp_path / "work" / "benchmarks" / "demo" / "walk" / f"{step}.tsv").is_file()
-    again = _smk(cfg, "-n")
+    again = _smk(cfg, "-n", *targets)
     assert "Nothing to be done" in again.stdout + again.stderr
     # a changed tracks parameter reruns tracks and keypoints
     c = yaml.safe_load(cfg.read_text())
     c["steps"] = {"tracks": {"min_length": 3}}
     cfg.write_text(yaml.safe_dump(c))
-    changed = _smk(cfg, "-n")
+    changed = _smk(cfg, "-n", *targets)
     assert "tracks" in changed.stdout and "keypoints" in changed.stdout
     assert main(["summary", str(cfg), "demo"]) == 0
     out = capsys.readouterr().out

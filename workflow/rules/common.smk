@@ -1,7 +1,7 @@
 # Shared set-up: config validation, the plan, wildcard constraints and input functions.
 from snakemake.utils import validate
 
-from slahmr.pipeline import Plan
+from slahmr.pipeline import FIT_STAGES, Plan
 
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -14,7 +14,7 @@ ENV = "../../envs/slahmr.yaml"
 
 
 def final_targets():
-    """Targets of the default run: keypoints.h5 per sequence with tracker output, else frames.h5."""
+    """Targets of the default run: see slahmr.pipeline.Plan.final_targets."""
     return PLAN.final_targets()
 
 
@@ -55,3 +55,74 @@ def mocap_params(wildcards):
 
 def mocap_body(wildcards):
     return PLAN.section_json("body")
+def cameras_inputs(wildcards):
+    """frames.h5, plus tracks.h5 (person masks, shots) when the sequence has a tracker output."""
+    d, s = wildcards.dataset, wildcards.seq
+    inputs = {"frames": PLAN.artifact("frames", d, s)}
+    if PLAN.tracks_source(d, s) is not None:
+        inputs["tracks"] = PLAN.artifact("tracks", d, s)
+    return inputs
+
+
+def cameras_params(wildcards):
+    return PLAN.params_json("cameras", wildcards.dataset, wildcards.seq, wildcards.chunk)
+
+
+def cameras_tracks_arg(wildcards, input):
+    return f"--tracks '{input.tracks}'" if "tracks" in input.keys() else ""
+
+
+# ---- fits, evaluation, exports and report ----
+RESULTS = str(PLAN.results_dir)
+LAST_STAGE = f"stage{FIT_STAGES[-1]}"
+
+
+def stage1_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 1)
+
+
+def stage2_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 2)
+
+
+def fit_params(wildcards):
+    return PLAN.params_json("fit", wildcards.dataset)
+
+
+def body_section(wildcards):
+    return PLAN.section_json("body")
+
+
+def priors_section(wildcards):
+    return PLAN.section_json("priors")
+
+
+def dataset_spec(wildcards):
+    return PLAN.dataset_spec_json(wildcards.dataset)
+
+
+def evaluate_params(wildcards):
+    return PLAN.params_json("evaluate", wildcards.dataset)
+
+
+def stage_args(wildcards):
+    arts = PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk)
+    return " ".join(f"--{k} {v}" for k, v in arts.items())
+
+
+def evaluate_inputs(wildcards):
+    d, s, c = wildcards.dataset, wildcards.seq, wildcards.chunk
+    out = {"frames": PLAN.artifact("frames", d, s), "keypoints": PLAN.artifact("keypoints", d, s)}
+    out.update(PLAN.stage_artifacts(d, s, c))
+    out["gt"] = PLAN.ground_truth_files(d, s)
+    return out
+
+
+def export_inputs(wildcards):
+    out = {"frames": PLAN.artifact("frames", wildcards.dataset, wildcards.seq)}
+    out.update(PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk))
+    return out
+
+
+def report_inputs(wildcards):
+    return PLAN.evaluated_chunks(wildcards.dataset)

@@ -1,5 +1,5 @@
 """The keypoints step: ViTPose-in-pkl, track_preds JSON (nested and flat), plain OpenPose, PoseTrack
-annotations, the rtmlib/onnxruntime detector on a tiny ONNX model, thresholds and errors."""
+annotations, the onnxruntime detector on a tiny ONNX model, thresholds and errors."""
 
 import json
 
@@ -16,6 +16,7 @@ from datafixtures import (
     write_pkl,
     write_track_preds_tree,
 )
+from pose_models import constant_pose_model
 from slahmr import ConfigError, InputError
 from slahmr.frames import extract_frames
 from slahmr.keypoints import import_keypoints
@@ -114,43 +115,8 @@ def test_posetrack_tracks_and_keypoints(seq):
 # ---- the detector backend --------------------------------------------------------------------
 
 
-def _tiny_pose_model(path, kind, peaks, conf):
-    """An ONNX model with the RTMPose (SimCC) or ViTPose (heatmap) signature whose outputs are
-    constant peaks at ``peaks`` (17 x (x, y) in model-input pixels) times 0 * mean(input)."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
-
-    inp = helper.make_tensor_value_info("input", TensorProto.FLOAT, [1, 3, 256, 192])
-    nodes = [helper.make_node("ReduceMean", ["input"], ["m"], keepdims=1),
-             helper.make_node("Mul", ["m", "zero"], ["z"]),
-             helper.make_node("Reshape", ["z", "shape3" if kind == "rtmpose" else "shape4"], ["zr"])]
-    inits = [numpy_helper.from_array(np.array(0.0, np.float32), "zero"),
-             numpy_helper.from_array(np.array([1, 1, 1], np.int64), "shape3"),
-             numpy_helper.from_array(np.array([1, 1, 1, 1], np.int64), "shape4")]
-    if kind == "rtmpose":
-        cx, cy = np.zeros((1, 17, 384), np.float32), np.zeros((1, 17, 512), np.float32)
-        for k, (x, y) in enumerate(peaks):
-            cx[0, k, int(2 * x)], cy[0, k, int(2 * y)] = conf[k], conf[k]
-        inits += [numpy_helper.from_array(cx, "cx"), numpy_helper.from_array(cy, "cy")]
-        nodes += [helper.make_node("Add", ["zr", "cx"], ["simcc_x"]), helper.make_node("Add", ["zr", "cy"], ["simcc_y"])]
-        outs = [helper.make_tensor_value_info("simcc_x", TensorProto.FLOAT, [1, 17, 384]),
-                helper.make_tensor_value_info("simcc_y", TensorProto.FLOAT, [1, 17, 512])]
-    else:
-        hm = np.zeros((1, 17, 64, 48), np.float32)
-        for k, (x, y) in enumerate(peaks):
-            hm[0, k, int(y), int(x)] = conf[k]
-        inits.append(numpy_helper.from_array(hm, "hm"))
-        nodes.append(helper.make_node("Add", ["zr", "hm"], ["heatmaps"]))
-        outs = [helper.make_tensor_value_info("heatmaps", TensorProto.FLOAT, [1, 17, 64, 48])]
-    model = helper.make_model(helper.make_graph(nodes, "tiny_pose", [inp], outs, inits), opset_imports=[helper.make_opsetid("", 13)])
-    model.ir_version = 8
-    onnx.checker.check_model(model)
-    onnx.save(model, str(path))
-    return path
-
-
 def _crop_to_image(box, x_in, y_in, size=(192, 256)):
-    """Model-input pixel -> image pixel for rtmlib's top-down crop (padding 1.25, fixed aspect)."""
+    """Model-input pixel -> image pixel for the top-down crop (padding 1.25, fixed aspect), by hand."""
     x0, y0, x1, y1 = box
     c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
     w, h = 1.25 * (x1 - x0), 1.25 * (y1 - y0)
@@ -160,16 +126,17 @@ def _crop_to_image(box, x_in, y_in, size=(192, 256)):
 
 
 def test_rtmpose_detector_on_track_boxes(seq):
-    pytest.importorskip("rtmlib")
+    pytest.importorskip("onnx")
+    pytest.importorskip("onnxruntime")
     tmp, names = seq
     pkl = write_pkl(tmp / "s.pkl", phalp_frames(names, [A]))
     tr = import_tracks(tmp / "w" / "frames.h5", pkl, tmp / "w" / "tracks.h5")
     peaks = [(20 + 8 * k, 30 + 10 * k) for k in range(17)]
     conf = [0.3 if k == 16 else 0.9 for k in range(17)]
-    model = _tiny_pose_model(tmp / "rtm.onnx", "rtmpose", peaks, conf)
+    model = constant_pose_model(tmp / "rtm.onnx", "rtmpose", peaks, conf)
     art = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp.h5",
-                           {"source": "rtmlib", "detector": {"model": str(model)}})
-    assert art.attrs["source_format"] == "rtmlib" and art.attrs["source"] == str(model)
+                           {"source": "onnx", "detector": {"model": str(model)}})
+    assert art.attrs["source_format"] == "onnx" and art.attrs["source"] == str(model)
     kp = art["keypoints"][0]
     for t in (A.frames[0], A.frames[-1]):
         box = tr["boxes"][0, t]
@@ -177,17 +144,23 @@ def test_rtmpose_detector_on_track_boxes(seq):
             np.testing.assert_allclose(kp[t, k, :2], _crop_to_image(box, *peaks[k]), atol=1e-3)
         assert kp[t, 0, 2] == pytest.approx(0.9) and (kp[t, 16] == 0).all()  # 0.3 < 0.4 zeroed
     assert (kp[[0, 1, 10, 11]] == 0).all()  # only detected frames are run
+    # the former name of the source runs the same detector
+    again = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp2.h5",
+                             {"source": "rtmlib", "detector": {"model": str(model)}})
+    assert again.attrs["source_format"] == "onnx"
+    np.testing.assert_array_equal(again["keypoints"], art["keypoints"])
 
 
 def test_vitpose_detector_and_model_errors(seq):
-    pytest.importorskip("rtmlib")
+    pytest.importorskip("onnx")
+    pytest.importorskip("onnxruntime")
     tmp, names = seq
     pkl = write_pkl(tmp / "s.pkl", phalp_frames(names, [A]))
     tr = import_tracks(tmp / "w" / "frames.h5", pkl, tmp / "w" / "tracks.h5")
     peaks = [(10 + 2 * k, 12 + 3 * k) for k in range(17)]
-    model = _tiny_pose_model(tmp / "vit.onnx", "vitpose", peaks, [0.8] * 17)
+    model = constant_pose_model(tmp / "vit.onnx", "vitpose", peaks, [0.8] * 17)
     art = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp.h5",
-                           {"source": "rtmlib", "detector": {"model": str(model), "kind": "vitpose"}})
+                           {"source": "onnx", "detector": {"model": str(model), "kind": "vitpose"}})
     t = A.frames[3]
     box = tr["boxes"][0, t]
     # heatmap pixel (x, y) of a 48x64 map -> model input (x / 47 * 192, y / 63 * 256)
@@ -195,12 +168,12 @@ def test_vitpose_detector_and_model_errors(seq):
     np.testing.assert_allclose(art["keypoints"][0, t, 4], [x, y, 0.8], atol=0.05)
     with pytest.raises(InputError, match="pose model file not found"):
         import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp2.h5",
-                         {"source": "rtmlib", "detector": {"model": str(tmp / "none.onnx")}})
+                         {"source": "onnx", "detector": {"model": str(tmp / "none.onnx")}})
     with pytest.raises(InputError, match="an rtmpose model has two outputs"):
         import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp2.h5",
-                         {"source": "rtmlib", "detector": {"model": str(model), "kind": "rtmpose"}})
+                         {"source": "onnx", "detector": {"model": str(model), "kind": "rtmpose"}})
     with pytest.raises(ConfigError, match="detector.model is not set"):
-        import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp2.h5", {"source": "rtmlib"})
+        import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp2.h5", {"source": "onnx"})
     assert not (tmp / "w" / "kp2.h5").exists()
 
 
@@ -224,3 +197,16 @@ def test_keypoint_errors(seq):
     art = import_keypoints(tmp / "w" / "tracks.h5", tmp / "w" / "frames.h5", tmp / "w" / "kp.h5")
     assert any("no person read as zeros" in w for w in art.attrs["warnings"])
     assert (art["keypoints"][0, 4] == 0).all()
+
+
+def test_auto_source_runs_the_detector_when_a_model_is_set():
+    from types import SimpleNamespace
+
+    from slahmr.config import step_params
+    from slahmr.keypoints import resolve_source
+
+    tracks = SimpleNamespace(attrs={"source_format": "synth", "source": "truth.h5"}, path="tracks.h5")
+    assert resolve_source(step_params("keypoints", {"detector": {"model": "m.onnx"}}), tracks) == ("onnx", None)
+    assert resolve_source(step_params("keypoints", {"source": "rtmlib"}), tracks) == ("onnx", None)  # the alias
+    with pytest.raises(InputError, match="no keypoint source"):
+        resolve_source(step_params("keypoints", {}), tracks)

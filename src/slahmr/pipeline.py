@@ -125,7 +125,7 @@ class Plan:
         """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder or model."""
         out = {"tracks": self.artifact("tracks", dataset, seq), "frames": self.artifact("frames", dataset, seq)}
         p = self.params("keypoints", dataset, seq)
-        if p["source"] == "rtmlib":
+        if p["source"] in ("onnx", "rtmlib"):  # the detector (rtmlib: its former name)
             out["model"] = str(p["detector"]["model"])
         elif p["path"] is not None:
             out["source"] = str(p["path"])
@@ -153,7 +153,7 @@ class Plan:
             if p["path"] is None and src is not None:
                 p["source"], p["path"] = src.format, str(src.path)
             elif p["path"] is None and p["detector"]["model"]:
-                p["source"] = "rtmlib"
+                p["source"] = "onnx"
         return p
 
     def params_json(self, step: str, dataset: str, seq: str | None = None) -> str:

@@ -7,7 +7,8 @@ Sources (``steps.keypoints.source``):
 * ``openpose_json``: plain OpenPose output, one ``<frame>_keypoints.json`` per frame with all people
   (flat 75 or 54 values each), or one folder per track like ``track_preds``;
 * ``posetrack``: PoseTrack annotations (by track id for PoseTrack tracks, else by box IoU);
-* ``rtmlib``: a top-down RTMPose/ViTPose ONNX model run on the track boxes (:mod:`.detector`).
+* ``onnx`` (alias ``rtmlib``, its former name): a top-down RTMPose/ViTPose ONNX model run by
+  onnxruntime on the track boxes (:mod:`.detector`).
 
 OpenPose-25 / COCO-18 layouts are reordered to COCO-17. Coordinates are rescaled to the extracted
 frames. Confidences below ``conf_threshold`` (0.4) zero the point (x, y and confidence), as the
@@ -41,13 +42,14 @@ log = logging.getLogger(__name__)
 
 _FROM_TRACKS = {"4dhumans_pkl": "vitpose_pkl", "phalp_pkl": "vitpose_pkl", "track_preds_json": "track_preds_json",
                 "posetrack": "posetrack"}
+DETECTOR_SOURCES = ("onnx", "rtmlib")  # rtmlib: the detector backend's former name, still accepted
 
 
 def resolve_source(p: dict, tracks: artifacts.Artifact) -> tuple[str, Path | None]:
     """(source format, path) from the params, falling back on the tracks' own source."""
     src, path = p["source"], p["path"]
-    if src == "rtmlib":
-        return src, None
+    if src in DETECTOR_SOURCES:
+        return "onnx", None
     if src == "auto":
         if path is not None:
             pth = Path(path)
@@ -62,7 +64,7 @@ def resolve_source(p: dict, tracks: artifacts.Artifact) -> tuple[str, Path | Non
         elif tracks.attrs["source_format"] in _FROM_TRACKS:
             src, path = _FROM_TRACKS[tracks.attrs["source_format"]], tracks.attrs["source"]
         elif p["detector"]["model"]:
-            return "rtmlib", None
+            return "onnx", None
         else:
             raise InputError(
                 f"{tracks.path}: no keypoint source: the tracks come from {tracks.attrs['source_format']!r}; "
@@ -203,11 +205,11 @@ def import_keypoints(
     src, path = resolve_source(p, tracks)
     log_ = ImportLog()
     sink = _Sink(tracks, path or Path(str(p["detector"]["model"])), log_)
-    if src == "rtmlib":
+    if src == "onnx":
         from .detector import detect_keypoints, load_model
 
         d = p["detector"]
-        model = load_model(d["model"], d["kind"], d["input_size"], d["device"])
+        model = load_model(d["model"], d["kind"], d["input_size"], d["device"], d["channel_order"])
         sink.kp = detect_keypoints(frame_paths(frames), tracks["boxes"], tracks["vis"] == 1, model)
         source_str, inputs = str(d["model"]), {"model": d["model"]}
     else:
@@ -251,9 +253,10 @@ def add_arguments(p) -> None:
     p.add_argument("frames", help="frames.h5 of the sequence")
     p.add_argument("out", help="output keypoints.h5")
     p.add_argument("--params", help="steps.keypoints parameters as JSON, or @file.yaml")
-    p.add_argument("--source", choices=["auto", "vitpose_pkl", "track_preds_json", "openpose_json", "posetrack", "rtmlib"])
+    p.add_argument("--source", choices=["auto", "vitpose_pkl", "track_preds_json", "openpose_json", "posetrack", "onnx", "rtmlib"],
+                   help="keypoint source (onnx: run the detector model; rtmlib is an alias of onnx)")
     p.add_argument("--path", help="keypoint file or folder (default: the tracks' source)")
-    p.add_argument("--model", help="ONNX pose model for --source rtmlib")
+    p.add_argument("--model", help="ONNX pose model for --source onnx")
     p.add_argument("--conf-threshold", type=float, help="confidences below this are zeroed (default 0.4)")
 
 

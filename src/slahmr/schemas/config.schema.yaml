@@ -375,9 +375,9 @@ $defs:
     description: 2D keypoints per track and frame (COCO-17) -> keypoints.h5
     properties:
       source:
-        enum: [auto, vitpose_pkl, track_preds_json, openpose_json, posetrack, rtmlib]
+        enum: [auto, vitpose_pkl, track_preds_json, openpose_json, posetrack, onnx, rtmlib]
         default: auto
-        description: auto uses the dataset's keypoints, else those of the tracks' source, else the detector when a model is set
+        description: auto uses the dataset's keypoints, else those of the tracks' source, else the detector (onnx) when a model is set; onnx runs the detector; rtmlib is an alias of onnx (its former name)
       path:
         type: [string, "null"]
         default: null
@@ -402,7 +402,7 @@ $defs:
         type: object
         default: {}
         additionalProperties: false
-        description: top-down pose model run on the track boxes through rtmlib + onnxruntime (pip install "slahmr[pose]")
+        description: top-down RTMPose / ViTPose ONNX model run by onnxruntime on the track boxes, with rtmlib's pre/post-processing conventions (pip install "slahmr[pose]"; docs/tracks.md)
         properties:
           model:
             type: [string, "null"]
@@ -418,10 +418,15 @@ $defs:
             minItems: 2
             maxItems: 2
             default: [192, 256]
-            description: model input [width, height]
+            description: model input [width, height] (a model with fixed input dims uses its own)
+          channel_order:
+            enum: [bgr, rgb]
+            default: bgr
+            description: "channel order of the pixels fed to the model: bgr (as OpenCV reads them) is rtmlib's convention; the mmpose training configs of RTMPose use rgb (docs/tracks.md)"
           device:
             enum: [cpu, cuda]
             default: cpu
+            description: onnxruntime execution provider (cuda needs onnxruntime-gpu)
   mocap:
     type: object
     default: {}

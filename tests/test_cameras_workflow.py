@@ -35,11 +35,26 @@ def test_plan_fills_camera_source_placeholders(tmp_path):
         Plan(_cfg(tmp_path, {"method": "colmap"})).params("cameras", "clips", "walk", "all")
 
 
+def test_dataset_intrinsics_are_held_fixed_by_sfm(tmp_path):
+    import numpy as np
+
+    from slahmr.datasets import Intrinsics
+
+    plan = Plan(_cfg(tmp_path))
+    plan.intrinsics = lambda d, s: Intrinsics(np.array([[1000.0, 1001.0, 960.0, 540.0], [1002.0, 1003.0, 960.0, 540.0]]), "test")
+    p = plan.params("cameras", "clips", "walk", "all")
+    assert p["intrins"] == [1001.0, 1002.0, 960.0, 540.0] and p["intrins_units"] == "source"  # median of the rows
+    plan = Plan(_cfg(tmp_path, {"intrins": [500.0, 500.0, 320.0, 240.0]}))
+    plan.intrinsics = lambda d, s: Intrinsics(np.array([1000.0, 1000.0, 960.0, 540.0]), "test")
+    assert plan.params("cameras", "clips", "walk", "all")["intrins"] == [500.0, 500.0, 320.0, 240.0]  # config wins
+
+
 def test_dry_run_plans_one_cameras_job_per_chunk(tmp_path):
     cfg = tmp_path / "config.yaml"
     cfg.write_text(yaml.safe_dump(_cfg(tmp_path)))
+    target = str(tmp_path / "work" / "clips" / "walk" / "all" / "cameras.h5")
     r = subprocess.run(
-        [sys.executable, "-m", "snakemake", "-n", "--cores", "2", "--configfile", str(cfg), "-p"],
+        [sys.executable, "-m", "snakemake", "-n", "--cores", "2", "--configfile", str(cfg), "-p", target],
         cwd=REPO,
         capture_output=True,
         text=True,

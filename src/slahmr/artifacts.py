@@ -45,8 +45,11 @@ Dim = int | str | None  # fixed size, named size shared across the file, or any 
 class Field:
     """One dataset of an artifact.
 
-    ``name`` may contain ``/`` (a group path) and may end in ``/*`` for a group holding any number
-    of datasets that all follow this spec (e.g. per-term loss curves).
+    ``name`` may contain ``/`` (a group path) and ``*`` for any one path segment: ``losses/*`` is
+    a group holding any number of datasets that all follow this spec (e.g. per-term loss curves);
+    ``clips/*/trans`` is a member of every group under ``clips/`` (one group per clip). Named
+    dimensions of a member of such a group are checked **per group** (each clip has its own ``T``);
+    a non-optional member must exist in every group of its pattern.
     """
 
     name: str
@@ -60,7 +63,21 @@ class Field:
 
     @property
     def is_pattern(self) -> bool:
-        return self.name.endswith("/*")
+        return "*" in self.name
+
+    @property
+    def group(self) -> str | None:
+        """``clips/*`` for ``clips/*/trans``: the group pattern whose instances hold this member."""
+        parts = self.name.split("/")
+        stars = [i for i, p in enumerate(parts[:-1]) if "*" in p]
+        return "/".join(parts[: stars[-1] + 1]) if stars else None
+
+    def matches(self, name: str) -> bool:
+        """Whether a dataset path fits this field (``*`` matches within one path segment)."""
+        if not self.is_pattern:
+            return name == self.name
+        a, b = self.name.split("/"), name.split("/")
+        return len(a) == len(b) and all(fnmatch.fnmatchcase(y, x) for x, y in zip(a, b))
 
 
 @dataclass(frozen=True)
@@ -72,6 +89,7 @@ class Attr:
     doc: str
     unit: str = ""
     optional: bool = False
+    volatile: bool = False  # differs between identical runs (e.g. wall time): left out of content_digest
 
 
 @dataclass(frozen=True)
@@ -85,7 +103,7 @@ class Schema:
 
     def field(self, name: str) -> Field:
         for f in self.fields:
-            if f.name == name or (f.is_pattern and fnmatch.fnmatch(name, f.name)):
+            if f.matches(name):
                 return f
         raise KeyError(name)
 
@@ -97,7 +115,7 @@ PROVENANCE_ATTRS = (
     Attr("params", "json", "the step's resolved parameters"),
     Attr("config_digest", "str", "sha256 (16 hex) of the canonical JSON of `params`"),
     Attr("inputs", "json", "input name -> digest (file bytes, or an upstream artifact's content_digest)"),
-    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and step attributes"),
+    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and the non-volatile step attributes"),
     Attr("created_utc", "str", "ISO-8601 time of writing"),
 )
 
@@ -160,7 +178,7 @@ FRAMES = register(
 TRACKS = register(
     Schema(
         step="tracks",
-        version=1,
+        version=2,
         doc="People tracks of one sequence with the tracker's camera-frame body parameters (SMPL "
         "convention), on the frame grid of frames.h5. Missing frames inside a track are interpolated "
         "(SO(3) slerp for rotations, linear otherwise) and flagged in `interpolated`.",
@@ -188,8 +206,11 @@ TRACKS = register(
             Attr("focal", "float", "focal length the camera-frame translations assume (official: 0.5 (W + H))", unit="px"),
             Attr("width", "int", "frame width the boxes refer to", unit="px"),
             Attr("height", "int", "frame height the boxes refer to", unit="px"),
-            Attr("selection", "json", "track selection: rule, thresholds, ids kept and dropped (with reasons)"),
+            Attr("selection", "json", "track selection: rule, thresholds, ids kept and dropped (with reasons), per-chunk selections"),
             Attr("warnings", "json", "counted import warnings (e.g. skipped frames), list of strings"),
+            Attr("has_params", "bool", "false when the source has no body parameters (PoseTrack ground-truth tracks): "
+                 "root_orient, pose_body, betas and cam_trans are then zero", optional=True),
+            Attr("image_scale", "float", "frame pixels per tracker pixel (boxes were multiplied by it)", optional=True),
         ),
     )
 )
@@ -206,7 +227,7 @@ KEYPOINTS = register(
             Field("keypoints", "float32", ("B", "T", 17, 3), "x, y (pixels of the extracted frames) and confidence in [0, 1]", unit="px"),
         ),
         attrs=(
-            Attr("source_format", "str", "vitpose_pkl | track_preds_json | openpose_json | posetrack | rtmlib | synth"),
+            Attr("source_format", "str", "vitpose_pkl | track_preds_json | openpose_json | posetrack | onnx (the detector; files of slahmr <= 0.1.0 say rtmlib) | synth"),
             Attr("source", "str", "path of the imported file(s), or the detector model"),
             Attr("conf_threshold", "float", "confidences below this were set to 0"),
             Attr("warnings", "json", "counted import warnings, list of strings"),
@@ -248,6 +269,166 @@ CAMERAS = register(
 )
 
 CAMERA_STATUS = {0: "registered", 1: "interpolated", 2: "rotation_only", 3: "static", 4: "low_confidence"}
+
+EVALUATE = register(
+    Schema(
+        step="evaluate",
+        version=1,
+        doc="Evaluation of one chunk: a table row per phase (the `rows` attribute; columns in "
+        "docs/evaluation.md) and the per-frame data behind the plots. 'Ground-truth world' = the "
+        "ground truth's own frame; predictions are moved into it by each phase's WA-MPJPE similarity.",
+        dims={"P": "evaluated phases", "B": "predicted tracks", "G": "ground-truth people", "T": "frames of the chunk"},
+        fields=(
+            Field("phases", "str", ("P",), "phase names, in table order"),
+            Field("track_ids", "str", ("B",), "predicted track ids"),
+            Field("person_ids", "str", ("G",), "ground-truth person ids"),
+            Field("match", "int32", ("B", "T"), "ground-truth person matched to each track and frame (-1: none)"),
+            Field("match_iou", "float32", ("B", "T"), "box IoU of the match (0 where unmatched)"),
+            Field("gt_root", "float32", ("G", "T", 3), "ground-truth mid-hip (NaN where invalid)", unit="m", frame="ground-truth world", allow_nan=True),
+            Field("gt_valid", "bool", ("G", "T"), "ground truth valid"),
+            Field("pred_root", "float32", ("P", "B", "T", 3), "predicted mid-hip after the phase's WA-MPJPE similarity (NaN where missing)", unit="m", frame="ground-truth world", allow_nan=True),
+            Field("pred_mask", "bool", ("P", "B", "T"), "the phase's track mask"),
+            Field("error_w", "float32", ("P", "B", "T"), "per-frame mean joint error after the W-MPJPE alignment (NaN: not evaluated)", unit="mm", allow_nan=True),
+            Field("error_wa", "float32", ("P", "B", "T"), "per-frame mean joint error after the WA-MPJPE alignment", unit="mm", allow_nan=True),
+            Field("error_pa", "float32", ("P", "B", "T"), "per-frame mean joint error after per-frame (PA) alignment", unit="mm", allow_nan=True),
+            Field("cam_centres_gt", "float32", ("T", 3), "ground-truth camera centres (NaN where invalid)", unit="m", frame="ground-truth world", optional=True, allow_nan=True),
+            Field("cam_centres_pred", "float32", ("P", "T", 3), "predicted camera centres after the phase's WA-MPJPE similarity (NaN: phase without cameras)", unit="m", frame="ground-truth world", optional=True, allow_nan=True),
+        ),
+        attrs=(
+            Attr("dataset", "str", "dataset name"),
+            Attr("seq", "str", "sequence name"),
+            Attr("chunk", "str", "chunk name ('all', '0-100', 'shot-0')"),
+            Attr("fps", "float", "frame rate of the chunk", unit="1/s"),
+            Attr("protocol", "str", "joint protocol (smpl22-eval14 | h36m14)"),
+            Attr("up", "json", "up direction of the ground-truth world, [x, y, z]"),
+            Attr("rows", "json", "one table row per phase: metrics, counts, flags (docs/evaluation.md)"),
+        ),
+    )
+)
+
+MOCAP = register(
+    Schema(
+        step="mocap",
+        version=1,
+        doc="A clip store: motion-capture clips retargeted to the body model (`slahmr mocap import`). "
+        "One group per clip under `clips/`; the `index/` table has one row per clip, in the order of `index/name`. "
+        "World frame: z up, metres, the floor at z = 0 (estimated from the lowest foot contacts). Every "
+        "clip keeps its source file and licence.",
+        dims={
+            "N": "clips in the store",
+            "T": "frames of one clip (per group)",
+            "S": "shape parameters of the body model",
+        },
+        fields=(
+            Field("index/name", "str", ("N",), "clip name = its group under `clips/` (the source file's stem)"),
+            Field("index/source", "str", ("N",), "source file the clip was read from"),
+            Field("index/source_set", "str", ("N",), "source set: bandai-namco | cmu | amass | a user joint map's name"),
+            Field("index/licence", "str", ("N",), "licence of the source data (derived clips keep it)"),
+            Field("index/content", "str", ("N",), "content label where the source has one (Bandai-Namco: walk, run, ...), else ''"),
+            Field("index/style", "str", ("N",), "style label where the source has one (Bandai-Namco: normal, happy, ...), else ''"),
+            Field("index/fps", "float64", ("N",), "frame rate of the stored clip", unit="1/s"),
+            Field("index/source_fps", "float64", ("N",), "frame rate of the source file", unit="1/s"),
+            Field("index/frames", "int64", ("N",), "frames of the stored clip"),
+            Field("index/dropped_first_frame", "bool", ("N",), "a synthetic rest frame (CMU T-pose) was dropped"),
+            Field("index/floor_shift", "float64", ("N",), "height subtracted to put the floor at z = 0", unit="m"),
+            Field("index/mean_err_mm", "float64", ("N",), "retargeting error: mean joint distance over the direct joints and frames", unit="mm"),
+            Field("index/max_err_mm", "float64", ("N",), "retargeting error: largest joint distance over the direct joints and frames", unit="mm"),
+            Field("index/spine_err_mm", "float64", ("N",), "mean distance to the spine targets (pelvis, spine1-3)", unit="mm", allow_nan=True),
+            Field("clips/*/root_orient", "float32", ("T", 3), "root orientation, axis-angle (model frame -> world)", unit="rad", frame="world (z up)"),
+            Field("clips/*/pose_body", "float32", ("T", 21, 3), "body joint rotations 1..21 (SMPL order), axis-angle", unit="rad"),
+            Field("clips/*/trans", "float32", ("T", 3), "root translation (pelvis at J0(shape) + trans)", unit="m", frame="world (z up)"),
+            Field("clips/*/shape", "float32", ("S",), "the clip's body shape (fitted to the source bone lengths)"),
+            Field("clips/*/joints", "float32", ("T", 22, 3), "the body model's joints", unit="m", frame="world (z up)"),
+            Field(
+                "clips/*/source_joints",
+                "float32",
+                ("T", 22, 3),
+                "the retargeting targets: source joints mapped to SMPL order (NaN for free joints)",
+                unit="m",
+                frame="world (z up)",
+                allow_nan=True,
+            ),
+            Field("clips/*/joint_kind", "int8", (22,), "per SMPL joint: 0 free (no target), 1 direct source joint, 2 spine target"),
+            Field("clips/*/err_mm", "float32", ("T", 22), "joint position error against the targets (NaN for free joints)", unit="mm", allow_nan=True),
+            Field("clips/*/contacts", "bool", ("T", 22), "contact labels from height above the floor and speed (HuMoR's contact joints)"),
+        ),
+        attrs=(
+            Attr("fps", "float", "target frame rate of the import", unit="1/s"),
+            Attr("body_model", "str", "name of the body model backend the clips were fitted with"),
+            Attr("body", "json", "the `body:` configuration section of that model (absent for a user's module:Class model)", optional=True),
+            Attr("licence", "str", "licences of the data in this file (one per source set, '; '-separated)"),
+            Attr("attribution", "str", "attribution texts of the source sets, one per line"),
+            Attr("source_sets", "json", "source set name -> {licence, attribution, clips}"),
+            Attr("joint_kind_names", "json", "joint_kind code -> name"),
+        ),
+    )
+)
+
+_WORLD = "world = the chunk's first camera (OpenCV axes: y down)"
+_FIT_FIELDS = (
+    Field("track_ids", "str", ("B",), "track ids (the fitted subset of tracks.h5, in its order)"),
+    Field("frame_index", "int64", ("T",), "index of each chunk frame into frames.h5"),
+    Field("vis", "int8", ("B", "T"), "ternary visibility inside the chunk (-1 outside the track interval, 0 occluded, 1 detected)"),
+    Field("root_orient", "float32", ("B", "T", 3), "root orientation, axis-angle", unit="rad", frame=_WORLD),
+    Field("trans", "float32", ("B", "T", 3), "root translation (pelvis at J0 + trans)", unit="m (alpha-scaled world)", frame=_WORLD),
+    Field("pose_body", "float32", ("B", "T", 21, 3), "body joint rotations 1..21, axis-angle", unit="rad"),
+    Field("pose_latent", "float32", ("B", "T", None), "the pose prior's variable (VPoser latent, or the pose feature of the open prior)"),
+    Field("shape", "float32", ("B", None), "per-person shape of the body backend"),
+    Field("alpha", "float64", (), "camera scale: world-to-camera is x_c = R x_w + alpha t (t of cameras.h5)"),
+    Field("joints", "float32", ("B", "T", 22, 3), "the 22 SMPL joints", unit="m (alpha-scaled world)", frame=_WORLD),
+    Field("cam_R", "float32", ("T", 3, 3), "world-to-camera rotation", frame="world -> camera"),
+    Field("cam_t", "float32", ("T", 3), "world-to-camera translation, already multiplied by alpha", unit="m", frame="world -> camera"),
+    Field("intrins", "float32", ("T", 4), "fx, fy, cx, cy", unit="px"),
+    Field("losses/*", "float64", (None,), "weighted loss term after each L-BFGS step (index 0: before the first); `total` is their sum"),
+)
+_FIT_ATTRS = (
+    Attr("stage", "int", "1 (root fit), 2 (smooth fit) or 3 (motion prior)"),
+    Attr("steps", "int", "L-BFGS steps run"),
+    Attr("evaluations", "int", "loss evaluations"),
+    Attr("wall_time_s", "float", "time spent optimising", unit="s", volatile=True),
+    Attr("diverged", "bool", "a non-finite loss or parameter appeared; the last good state was kept"),
+    Attr("diverged_step", "int", "step at which it diverged (-1: never)"),
+    Attr("converged", "bool", "stopped early because the loss stopped changing"),
+    Attr("opt_scale", "bool", "whether alpha was optimised"),
+    Attr("body_backend", "str", "body model backend (anny, smplh, smpl)"),
+    Attr("pose_prior", "str", "pose prior (vposer, gmm)"),
+    Attr("fps", "float", "frame rate of the sequence", unit="1/s"),
+    Attr("width", "int", "frame width", unit="px"),
+    Attr("height", "int", "frame height", unit="px"),
+    Attr("dropped_tracks", "json", "track id -> reason, for tracks of tracks.h5 not fitted in this chunk"),
+    Attr("flags", "json", "list of notable events (e.g. 'diverged', 'fallback_to_stage2')"),
+)
+
+STAGE1 = register(
+    Schema(
+        step="stage1",
+        version=1,
+        doc="Stage 1 (root fit): world initialisation of every track, then root orientation and translation fitted "
+        "to the 2D keypoints. Also holds the two baselines of the ablation: the tracker's camera-frame output "
+        "('PHALP+', identity cameras) and its placement in the world at alpha = 1 ('PHALP+ w/ SfM').",
+        dims={"B": "tracks", "T": "frames of the chunk"},
+        fields=_FIT_FIELDS
+        + (
+            Field("baseline/phalp_joints", "float32", ("B", "T", 22, 3), "tracker joints in the camera frame of each frame", unit="m", frame="camera"),
+            Field("baseline/init_joints", "float32", ("B", "T", 22, 3), "world initialisation at alpha = 1", unit="m", frame=_WORLD),
+            Field("baseline/init_root_orient", "float32", ("B", "T", 3), "world initialisation: root orientation", unit="rad", frame=_WORLD),
+            Field("baseline/init_trans", "float32", ("B", "T", 3), "world initialisation: translation", unit="m", frame=_WORLD),
+            Field("baseline/init_pose_body", "float32", ("B", "T", 21, 3), "world initialisation: body pose", unit="rad"),
+        ),
+        attrs=_FIT_ATTRS,
+    )
+)
+STAGE2 = register(
+    Schema(
+        step="stage2",
+        version=1,
+        doc="Stage 2 (smooth fit): adds body pose, shape and the camera scale alpha, with pose and shape priors "
+        "and joint smoothness.",
+        dims={"B": "tracks", "T": "frames of the chunk"},
+        fields=_FIT_FIELDS,
+        attrs=_FIT_ATTRS,
+    )
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -344,23 +525,36 @@ def _check_attr(where: str, a: Attr, value: Any) -> Any:
 def _validate(where: str, schema: Schema, data: Mapping[str, Any], attrs: Mapping[str, Any]):
     """Check datasets and attributes against ``schema``; return (coerced data, coerced attrs, dims)."""
     dims: dict[str, int] = {}
+    group_dims: dict[str, dict[str, int]] = {}  # per group instance ("clips/walk_001")
     out: dict[str, np.ndarray] = {}
     for name in data:
         try:
             schema.field(name)
         except KeyError:
             raise ArtifactError(f"{where}: dataset {name!r} is not part of the {schema.step} schema v{schema.version}") from None
+    instances: dict[str, set[str]] = {}  # group pattern -> instance paths present
     for f in schema.fields:
-        names = [n for n in data if fnmatch.fnmatch(n, f.name)] if f.is_pattern else ([f.name] if f.name in data else [])
+        if f.group is not None:
+            depth = f.group.count("/") + 1
+            instances.setdefault(f.group, set()).update("/".join(n.split("/")[:depth]) for n in data if f.matches(n))
+    for f in schema.fields:
+        names = [n for n in data if f.matches(n)]
         if not names and not f.optional and not f.is_pattern:
             raise ArtifactError(f"{where}: missing dataset {f.name!r} ({f.dtype} {_fmt_shape(f.shape)}: {f.doc})")
+        member = f.name[len(f.group) + 1 :] if f.group is not None else ""
+        if f.group is not None and not f.optional and "*" not in member:
+            have = {n[: len(n) - len(member) - 1] for n in names}
+            lacking = sorted(instances[f.group] - have)
+            if lacking:
+                raise ArtifactError(f"{where}: group {lacking[0]!r} lacks dataset {member!r} ({f.dtype} {_fmt_shape(f.shape)}: {f.doc})")
         for n in names:
             w = f"{where}: dataset {n!r}"
             try:
                 arr = _coerce(f, data[n])
             except (TypeError, ValueError) as e:
                 raise ArtifactError(f"{w}: expected {f.dtype} {_fmt_shape(f.shape)}: {e}") from None
-            _check_shape(w, f, arr.shape, dims)
+            scope = dims if f.group is None else group_dims.setdefault("/".join(n.split("/")[: f.group.count("/") + 1]), {})
+            _check_shape(w, f, arr.shape, scope)
             if arr.dtype.kind == "f" and not f.allow_nan and not np.isfinite(arr).all():
                 bad = np.argwhere(~np.isfinite(arr))[0]
                 raise ArtifactError(f"{w}: non-finite value at index {tuple(int(i) for i in bad)} (NaN/inf not allowed)")
@@ -377,6 +571,14 @@ def _validate(where: str, schema: Schema, data: Mapping[str, Any], attrs: Mappin
             continue
         out_attrs[a.name] = _check_attr(where, a, attrs[a.name])
     return out, out_attrs, dims
+
+
+def validate_data(where: str, schema: Schema, data: Mapping[str, Any], attrs: Mapping[str, Any] | None = None):
+    """Validate arrays against a schema that is not an HDF5 artifact (e.g. an export format).
+
+    Returns ``(coerced data, coerced attrs, dims)``; raises ArtifactError naming ``where``.
+    """
+    return _validate(where, schema, data, attrs or {})
 
 
 def _content_digest(data: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> str:
@@ -435,7 +637,7 @@ def write(
         "params": canonical_json(params),
         "config_digest": digest_obj(params),
         "inputs": canonical_json({k: input_digest(v) for k, v in (inputs or {}).items()}),
-        "content_digest": _content_digest(data, attrs),
+        "content_digest": _content_digest(data, {k: v for k, v in attrs.items() if not schema_attr(schema, k).volatile}),
         "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -460,11 +662,18 @@ def write(
                 h.attrs[k] = json.dumps(v) if schema_attr(schema, k).type == "json" else v
             for k, v in prov.items():
                 h.attrs[k] = v
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; artifacts are ordinary files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def schema_attr(schema: Schema, name: str) -> Attr:
@@ -552,6 +761,9 @@ def markdown() -> str:
         "- pixels are those of the **extracted** frames (`frames.h5` `scale` relates them to the source);",
         "- rotations are **axis-angle** (radians) unless the shape ends in (3, 3);",
         "- joints are the 22 SMPL body joints in SMPL order; keypoints are COCO-17.",
+        "",
+        "A `*` in a dataset name stands for any one path segment (`clips/*/trans`: one group per clip);",
+        "named dimensions of the members of such a group are per group.",
         "",
         "Every file also carries these provenance attributes:",
         "",

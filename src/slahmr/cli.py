@@ -19,6 +19,14 @@ from . import SlahmrError, __version__
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
+    "fit": ("slahmr.optim.fit", "optimise one chunk: stage 1 (root fit) or stage 2 (smooth fit) -> stage<N>.h5"),
+    "evaluate": ("slahmr.evaluation.run", "metrics of every phase of one chunk against its ground truth -> evaluate.h5"),
+    "export": ("slahmr.evaluation.export_cli", "world_results.npz per phase, BVH and the overlay video of one chunk"),
+    "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),
+    "tracks": ("slahmr.tracks", "import PHALP / 4D-Humans / track_preds tracks onto the frames -> tracks.h5"),
+    "keypoints": ("slahmr.keypoints", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),
+    "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
+    "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),
     "cameras": ("slahmr.cameras.step", "relative cameras of a chunk (SfM with people masked, or import) -> cameras.h5"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
@@ -46,8 +54,13 @@ def build_parser(command: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"slahmr {command}", description=desc)
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
-    getattr(module, f"add_{command.replace('-', '_')}_arguments", getattr(module, "add_arguments", None))(parser)
-    parser.set_defaults(_run=getattr(module, f"run_{command.replace('-', '_')}", getattr(module, "run", None)))
+    name = command.replace("-", "_")
+    if hasattr(module, f"add_{name}_arguments"):  # a module with several commands (tools_cli)
+        add, run = getattr(module, f"add_{name}_arguments"), getattr(module, f"run_{name}")
+    else:
+        add, run = module.add_arguments, module.run
+    add(parser)
+    parser.set_defaults(_run=run)
     return parser
 
 

@@ -71,8 +71,15 @@ def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
 
 
 def validate_config(config: Mapping[str, Any], where: str = "config") -> dict:
-    """Validate a whole configuration and return a copy with every default filled in."""
-    return _validate(dict(config), schema(), where)
+    """Validate a whole configuration and return a copy with every default filled in.
+
+    Beyond the schema: the files named in ``priors`` must exist and fit ``body.backend``.
+    """
+    out = _validate(dict(config), schema(), where)
+    from .priors.resolve import check_priors
+
+    check_priors(out.get("priors", {}), (out.get("body") or {}).get("backend", "anny"), where=f"{where}: priors")
+    return out
 
 
 def load_config(path: str | Path) -> dict:
@@ -96,6 +103,15 @@ def step_schema(step: str) -> dict:
 def step_params(step: str, overrides: Mapping[str, Any] | None = None, where: str | None = None) -> dict:
     """A step's parameters: ``overrides`` validated against the step's schema, defaults filled."""
     return _validate(dict(overrides or {}), step_schema(step), where or f"steps.{step}")
+
+
+def section_params(section: str, overrides: Mapping[str, Any] | None = None) -> dict:
+    """A top-level section (e.g. ``body``): ``overrides`` validated, defaults filled."""
+    props = schema()["properties"]
+    if section not in props or section == "steps":
+        raise ConfigError(f"unknown configuration section {section!r}")
+    sub = {k: v for k, v in props[section].items() if k != "default"}
+    return _validate(dict(overrides or {}), sub, section)
 
 
 def dataset_step_params(config: Mapping[str, Any], step: str, dataset: str) -> dict:

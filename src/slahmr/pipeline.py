@@ -7,6 +7,7 @@ importable and unit-testable without Snakemake.
 Artifact layout under ``work_dir``::
 
     {work}/{dataset}/{seq}/frames.h5           + frames/   (per sequence)
+    {work}/{dataset}/{seq}/tracks.h5, keypoints.h5          (per sequence)
     {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
     {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
 """
@@ -17,12 +18,17 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import ConfigError
-from ._util import canonical_json
-from .config import dataset_step_params, validate_config
-from .datasets import Adapter, Sequence, get_adapter
+import numpy as np
 
-PER_SEQUENCE_STEPS = ("frames",)
+from . import ConfigError, InputError
+from ._util import canonical_json
+from .config import dataset_step_params, step_params, validate_config
+from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
+
+PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
+PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
+FIT_STAGES = (1, 2)  # the stages the default run fits (stage 3 joins when its rule exists)
+EXPORT_PHASES = ("init", "stage1", "stage2")
 
 
 class Plan:
@@ -78,20 +84,138 @@ class Plan:
                     out += [self.artifact(step, ds, s.name, c) for c in self.chunks(ds, s.name)]
         return out
 
+    def final_targets(self) -> list[str]:
+        """The default run's targets, per dataset: the report (``results/<dataset>/metrics.md``) when
+        sequences have ground truth, and the exports of every chunk of every sequence with a tracker
+        output; frames.h5 of sequences without one (slahmr imports PHALP / 4D-Humans results, it does
+        not run a tracker)."""
+        out = []
+        for ds in self.datasets():
+            evaluated = False
+            for s in self.sequences(ds):
+                if self.tracks_source(ds, s.name) is None:
+                    out.append(self.artifact("frames", ds, s.name))
+                    continue
+                for c in self.chunks(ds, s.name):
+                    out.append(self.export_marker(ds, s.name, c))
+                    evaluated |= self.has_ground_truth(ds, s.name)
+            if evaluated:
+                out.append(self.report_target(ds))
+        return out
+
+    def export_dir(self, dataset: str, seq: str, chunk: str) -> str:
+        return str(self.results_dir / dataset / seq / chunk)
+
+    def export_marker(self, dataset: str, seq: str, chunk: str) -> str:
+        """The export rule's main output (the last stage's world_results.npz)."""
+        return str(Path(self.export_dir(dataset, seq, chunk)) / f"world_results_stage{FIT_STAGES[-1]}.npz")
+
+    def report_target(self, dataset: str) -> str:
+        return str(self.results_dir / dataset / "metrics.md")
+
+    def evaluated_chunks(self, dataset: str) -> list[str]:
+        """evaluate.h5 of every chunk of every sequence with tracks and ground truth."""
+        return [
+            self.artifact("evaluate", dataset, s.name, c)
+            for s in self.sequences(dataset)
+            if self.tracks_source(dataset, s.name) is not None and self.has_ground_truth(dataset, s.name)
+            for c in self.chunks(dataset, s.name)
+        ]
+
+    def has_ground_truth(self, dataset: str, seq: str) -> bool:
+        return self.adapter(dataset).has_ground_truth(self.sequence(dataset, seq))
+
+    def ground_truth_files(self, dataset: str, seq: str) -> list[str]:
+        """Files the ground truth is read from (inputs of the evaluate rule)."""
+        return [str(p) for p in self.adapter(dataset).ground_truth_files(self.sequence(dataset, seq))]
+
+    def dataset_spec_json(self, dataset: str) -> str:
+        """The dataset's validated config entry (what ``slahmr evaluate`` rebuilds the adapter from)."""
+        return canonical_json(self.adapter(dataset).spec)
+
+    def stage_inputs(self, dataset: str, seq: str, chunk: str, stage: int) -> dict[str, str]:
+        out = {k: self.artifact(k, dataset, seq) for k in ("frames", "tracks", "keypoints")}
+        out["cameras"] = self.artifact("cameras", dataset, seq, chunk)
+        if stage > 1:
+            out["init"] = self.artifact(f"stage{stage - 1}", dataset, seq, chunk)
+        return out
+
+    def stage_artifacts(self, dataset: str, seq: str, chunk: str) -> dict[str, str]:
+        return {f"stage{k}": self.artifact(f"stage{k}", dataset, seq, chunk) for k in FIT_STAGES}
+
     # ---- inputs and parameters -------------------------------------------------------------
 
     def frame_source(self, dataset: str, seq: str) -> str:
         return str(self.sequence(dataset, seq).frames)
 
+    def tracks_source(self, dataset: str, seq: str) -> DataSource | None:
+        return self.adapter(dataset).tracks_source(self.sequence(dataset, seq))
+
+    def keypoints_source(self, dataset: str, seq: str) -> DataSource | None:
+        return self.adapter(dataset).keypoints_source(self.sequence(dataset, seq))
+
+    def intrinsics(self, dataset: str, seq: str) -> Intrinsics | None:
+        """Known intrinsics of a sequence in source pixels (None: the default camera)."""
+        return self.adapter(dataset).intrinsics(self.sequence(dataset, seq))
+
+    def ground_truth(self, dataset: str, seq: str):
+        """The sequence's :class:`~slahmr.datasets.ground_truth.GroundTruth`, or None."""
+        return self.adapter(dataset).ground_truth(self.sequence(dataset, seq))
+
+    def tracks_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the tracks rule: frames.h5, the tracker output and its shot file."""
+        src = self.tracks_source(dataset, seq)
+        if src is None:
+            raise InputError(
+                f"dataset {dataset!r}, sequence {seq!r}: no tracker output found (see docs/datasets.md for where "
+                "the adapter looks); slahmr imports PHALP / 4D-Humans results, it does not run a tracker"
+            )
+        out = {"frames": self.artifact("frames", dataset, seq), "source": str(src.path)}
+        if src.shots is not None:
+            out["shots"] = str(src.shots)
+        return out
+
+    def keypoints_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder or model."""
+        out = {"tracks": self.artifact("tracks", dataset, seq), "frames": self.artifact("frames", dataset, seq)}
+        p = self.params("keypoints", dataset, seq)
+        if p["source"] in ("onnx", "rtmlib"):  # the detector (rtmlib: its former name)
+            out["model"] = str(p["detector"]["model"])
+        elif p["path"] is not None:
+            out["source"] = str(p["path"])
+        return out
+
     def params(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> dict:
         """Resolved parameters of ``step`` for a dataset (and sequence-specific facts it implies)."""
         p = dataset_step_params(self.config, step, dataset)
-        if step == "frames" and seq is not None:
-            s = self.sequence(dataset, seq)
-            if s.fps is not None:
-                p["image_fps"] = float(s.fps)
-        if step == "cameras" and seq is not None:
+        if seq is None:
+            return p
+        s = self.sequence(dataset, seq)
+        if step == "frames" and s.fps is not None:
+            p["image_fps"] = float(s.fps)
+        elif step == "tracks":
+            src = self.tracks_source(dataset, seq)
+            if src is not None:
+                if p["format"] == "auto":
+                    p["format"] = src.format
+                if p["shots"] is None and src.shots is not None:
+                    p["shots"] = str(src.shots)
+            if p["chunks"] is None:
+                p["chunks"] = self.chunks(dataset, seq) or ["all"]
+        elif step == "cameras":
             p["source"] = self.camera_source(dataset, seq, chunk or "all", p)
+            if p["intrins"] is None and p["method"] == "sfm":
+                known = self.intrinsics(dataset, seq)  # the dataset's camera, held fixed by SfM
+                if known is not None:
+                    v = np.asarray(known.values, dtype=np.float64)
+                    p["intrins"] = [float(x) for x in (np.median(v, axis=0) if v.ndim == 2 else v)]
+                    p["intrins_units"] = "source"
+        elif step == "keypoints" and p["source"] == "auto":
+            src = self.keypoints_source(dataset, seq)
+            if p["path"] is None and src is not None:
+                p["source"], p["path"] = src.format, str(src.path)
+            elif p["path"] is None and p["detector"]["model"]:
+                p["source"] = "onnx"
         return p
 
     def camera_source(self, dataset: str, seq: str, chunk: str, p: dict) -> str | None:
@@ -117,3 +241,11 @@ class Plan:
     def params_json(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> str:
         """Canonical JSON of :meth:`params`; a Snakemake param, so a change reruns the step."""
         return canonical_json(self.params(step, dataset, seq, chunk))
+
+    def global_params_json(self, step: str) -> str:
+        """Canonical JSON of a step that runs outside the datasets (``mocap``): its ``steps.<step>``."""
+        return canonical_json(step_params(step, self.config.get("steps", {}).get(step, {})))
+
+    def section_json(self, section: str) -> str:
+        """Canonical JSON of a top-level section (``body``), defaults filled."""
+        return canonical_json(self.config.get(section, {}))

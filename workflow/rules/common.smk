@@ -1,7 +1,7 @@
 # Shared set-up: config validation, the plan, wildcard constraints and input functions.
 from snakemake.utils import validate
 
-from slahmr.pipeline import Plan
+from slahmr.pipeline import FIT_STAGES, Plan
 
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -14,13 +14,8 @@ ENV = "../../envs/slahmr.yaml"
 
 
 def final_targets():
-    """Targets of the default run: the last implemented step for every sequence of every dataset."""
-    return PLAN.targets("cameras")
-
-
-def has_rule(name):
-    """Whether the workflow defines a rule of that name (steps merged from other branches)."""
-    return any(r.name == name for r in workflow.rules)
+    """Targets of the default run: see slahmr.pipeline.Plan.final_targets."""
+    return PLAN.final_targets()
 
 
 def frames_source(wildcards):
@@ -31,12 +26,41 @@ def frames_params(wildcards):
     return PLAN.params_json("frames", wildcards.dataset, wildcards.seq)
 
 
+def tracks_inputs(wildcards):
+    return PLAN.tracks_inputs(wildcards.dataset, wildcards.seq)
+
+
+def tracks_params(wildcards):
+    return PLAN.params_json("tracks", wildcards.dataset, wildcards.seq)
+
+
+def keypoints_inputs(wildcards):
+    return PLAN.keypoints_inputs(wildcards.dataset, wildcards.seq)
+
+
+def keypoints_params(wildcards):
+    return PLAN.params_json("keypoints", wildcards.dataset, wildcards.seq)
+# ---- motion capture clip stores (offline: `snakemake mocap_all`) ----
+MOCAP_SOURCES = config["mocap"]["sources"]
+MOCAP_DIR = config["mocap"]["store_dir"] or f"{WORK}/mocap"
+
+
+def mocap_source(wildcards):
+    return MOCAP_SOURCES[wildcards.source]
+
+
+def mocap_params(wildcards):
+    return PLAN.global_params_json("mocap")
+
+
+def mocap_body(wildcards):
+    return PLAN.section_json("body")
 def cameras_inputs(wildcards):
-    """frames.h5, plus tracks.h5 (person masks, shots) once the workflow has a tracks rule."""
+    """frames.h5, plus tracks.h5 (person masks, shots) when the sequence has a tracker output."""
     d, s = wildcards.dataset, wildcards.seq
     inputs = {"frames": PLAN.artifact("frames", d, s)}
-    if has_rule("tracks"):
-        inputs["tracks"] = PLAN.artifact("tracks", d, s, wildcards.chunk)
+    if PLAN.tracks_source(d, s) is not None:
+        inputs["tracks"] = PLAN.artifact("tracks", d, s)
     return inputs
 
 
@@ -46,3 +70,59 @@ def cameras_params(wildcards):
 
 def cameras_tracks_arg(wildcards, input):
     return f"--tracks '{input.tracks}'" if "tracks" in input.keys() else ""
+
+
+# ---- fits, evaluation, exports and report ----
+RESULTS = str(PLAN.results_dir)
+LAST_STAGE = f"stage{FIT_STAGES[-1]}"
+
+
+def stage1_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 1)
+
+
+def stage2_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 2)
+
+
+def fit_params(wildcards):
+    return PLAN.params_json("fit", wildcards.dataset)
+
+
+def body_section(wildcards):
+    return PLAN.section_json("body")
+
+
+def priors_section(wildcards):
+    return PLAN.section_json("priors")
+
+
+def dataset_spec(wildcards):
+    return PLAN.dataset_spec_json(wildcards.dataset)
+
+
+def evaluate_params(wildcards):
+    return PLAN.params_json("evaluate", wildcards.dataset)
+
+
+def stage_args(wildcards):
+    arts = PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk)
+    return " ".join(f"--{k} {v}" for k, v in arts.items())
+
+
+def evaluate_inputs(wildcards):
+    d, s, c = wildcards.dataset, wildcards.seq, wildcards.chunk
+    out = {"frames": PLAN.artifact("frames", d, s), "keypoints": PLAN.artifact("keypoints", d, s)}
+    out.update(PLAN.stage_artifacts(d, s, c))
+    out["gt"] = PLAN.ground_truth_files(d, s)
+    return out
+
+
+def export_inputs(wildcards):
+    out = {"frames": PLAN.artifact("frames", wildcards.dataset, wildcards.seq)}
+    out.update(PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk))
+    return out
+
+
+def report_inputs(wildcards):
+    return PLAN.evaluated_chunks(wildcards.dataset)

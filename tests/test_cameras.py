@@ -323,3 +323,13 @@ def test_textureless_clip_gives_low_confidence_cameras_not_a_crash(clips, tmp_pa
     assert d["confidence"] == "low", d
     assert (a["status"] == STATUS["low_confidence"]).any() or any("partial" in c or "no_" in c for c in d["checks_fired"])
     assert np.isfinite(a["R_w2c"]).all() and np.isfinite(a["intrins"]).all()
+
+
+def test_frames_larger_than_max_side_are_downscaled_for_sfm(clips, tmp_path):
+    frames, _, R_gt, t_gt = clips["pan"]
+    a = estimate_cameras(frames, tmp_path / "small.h5", params={**SFM, "max_side": 240})
+    d = a.attrs["diagnostics"]
+    assert d["sfm_size"] == [240, 180]
+    np.testing.assert_allclose(a["intrins"], np.tile(K, (len(a["intrins"]), 1)), rtol=1e-9)  # back in frame pixels
+    assert a.attrs["method"] == "rotation_only"
+    assert trajectory_errors(a["R_w2c"], a["t_w2c"], R_gt, t_gt)["rot_deg"] < 0.5

@@ -18,6 +18,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import ConfigError, InputError
 from ._util import canonical_json
 from .config import dataset_step_params, step_params, validate_config
@@ -202,6 +204,12 @@ class Plan:
                 p["chunks"] = self.chunks(dataset, seq) or ["all"]
         elif step == "cameras":
             p["source"] = self.camera_source(dataset, seq, chunk or "all", p)
+            if p["intrins"] is None and p["method"] == "sfm":
+                known = self.intrinsics(dataset, seq)  # the dataset's camera, held fixed by SfM
+                if known is not None:
+                    v = np.asarray(known.values, dtype=np.float64)
+                    p["intrins"] = [float(x) for x in (np.median(v, axis=0) if v.ndim == 2 else v)]
+                    p["intrins_units"] = "source"
         elif step == "keypoints" and p["source"] == "auto":
             src = self.keypoints_source(dataset, seq)
             if p["path"] is None and src is not None:

@@ -519,7 +519,7 @@ $defs:
         minItems: 4
         maxItems: 4
         default: null
-        description: known intrinsics fx, fy, cx, cy (held fixed by SfM); null estimates them (view-graph calibration, sanity-checked, else the default focal 0.5 (W + H))
+        description: known intrinsics fx, fy, cx, cy (held fixed by SfM); null uses the dataset's known camera if any (workflow), else estimates them (view-graph calibration, sanity-checked, else the default focal 0.5 (W + H))
       intrins_units:
         enum: [frames, source]
         default: frames
@@ -552,7 +552,7 @@ $defs:
         additionalProperties: false
         properties:
           max_num_features: {type: integer, minimum: 64, default: 1024, description: SIFT features per image}
-          first_octave: {type: integer, minimum: -1, maximum: 2, default: 0, description: "SIFT first octave (-1 upsamples the image: 3x slower extraction)"}
+          first_octave: {type: integer, minimum: -1, maximum: 2, default: -1, description: "SIFT first octave; -1 (COLMAP's default) also detects on the 2x upsampled image: about 1.5x slower overall, measured 0.57 % instead of 0.93 % ATE on the handheld pan"}
           peak_threshold: {type: number, exclusiveMinimum: 0, default: 0.0066666666666666671}
       matching:
         type: object
@@ -634,4 +634,4 @@ $defs:
       colmap_log:
         type: boolean
         default: false
-        description: write COLMAP's (verbose) glog output to colmap.log in the work folder; otherwise only its errors reach the log
+        description: write COLMAP's (verbose) glog output to colmap.log.* in the work folder; otherwise COLMAP is silent (its expected failures are reported through the checks)

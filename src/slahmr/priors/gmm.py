@@ -70,6 +70,9 @@ class GaussianMixture(nn.Module):
         self.register_buffer("means", t(mu))
         self.register_buffer("covariances", t(cov))
         self.register_buffer("prec_chol", t(U))
+        # the Mahalanobis terms of all components as one matrix product: y_k = x U_k - mu_k U_k
+        self.register_buffer("prec_chol_cat", t(U.transpose(1, 0, 2).reshape(D, K * D)))
+        self.register_buffer("means_prec", t(np.einsum("kd,kde->ke", mu, U)))
         # log w_k - 0.5 log det(2 pi Sigma_k)
         self.register_buffer("log_norm", t(np.log(w) - 0.5 * (log_det + D * math.log(2 * math.pi))))
 
@@ -81,17 +84,21 @@ class GaussianMixture(nn.Module):
     def dim(self) -> int:
         return self.means.shape[1]
 
-    def component_log_prob(self, x: Tensor) -> Tensor:
-        """``log w_k + log N(x; mu_k, Sigma_k)`` per component, float64. (..., D) -> (..., K)."""
+    def component_log_prob(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
+        """``log w_k + log N(x; mu_k, Sigma_k)`` per component. (..., D) -> (..., K).
+
+        Computed in ``dtype`` (default float64, also if the module was cast with ``.to``); one
+        matrix product ``x [U_1 ... U_K]`` gives every component's whitened residual.
+        """
         if x.shape[-1] != self.dim:
             raise ValueError(f"expected (..., {self.dim}) inputs, got {tuple(x.shape)}")
-        f64 = torch.float64  # (also if the module was cast with .to(dtype))
-        y = torch.einsum("...kd,kde->...ke", x.to(f64)[..., None, :] - self.means.to(f64), self.prec_chol.to(f64))
-        return self.log_norm.to(f64) - 0.5 * (y * y).sum(-1)
+        K, D = self.means.shape
+        y = (x.to(dtype) @ self.prec_chol_cat.to(dtype)).reshape(*x.shape[:-1], K, D) - self.means_prec.to(dtype)
+        return self.log_norm.to(dtype) - 0.5 * (y * y).sum(-1)
 
-    def log_prob(self, x: Tensor) -> Tensor:
-        """``log p(x)`` (logsumexp over components), float64. (..., D) -> (...)."""
-        return torch.logsumexp(self.component_log_prob(x), dim=-1)
+    def log_prob(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
+        """``log p(x)`` (logsumexp over components), computed in ``dtype``. (..., D) -> (...)."""
+        return torch.logsumexp(self.component_log_prob(x, dtype), dim=-1)
 
     def neg_log_prob(self, x: Tensor) -> Tensor:
         """``-log p(x)``, float64, differentiable in ``x``. (..., D) -> (...)."""

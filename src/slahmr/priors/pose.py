@@ -129,7 +129,8 @@ class GMMPosePrior(PosePrior):
         return x.reshape(*var.shape[:-1], NUM_BODY_JOINTS, 3)
 
     def energy(self, var: Tensor) -> Tensor:
-        return (-2 * self.white.log_prob(var) - self.offset).to(var.dtype)
+        # in the variable's dtype: whitened coordinates are well scaled, and float32 halves the cost
+        return -2 * self.white.log_prob(var, var.dtype) - self.offset.to(var.dtype)
 
     def save(self, path: str | Path, meta: Mapping[str, Any] | None = None) -> Path:
         """Write the raw mixture, the whitening and ``meta`` (licence, source...) to an ``.npz``."""

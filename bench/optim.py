@@ -1,18 +1,27 @@
 """Benchmark of the optimisation stages on a synthetic problem with a known answer.
 
     PYTHONPATH=src python bench/optim.py --stages 1,2 --people 4 --frames 100
+    PYTHONPATH=src python bench/optim.py --stages 1,2,3 [--fast] --motion mocap \\
+        --mocap /tmp/mocap/bandai.h5,/tmp/mocap/cmu.h5
 
-Builds a seeded problem (slahmr.synth.problem: people walking, a walking camera, noisy keypoints
+Builds a seeded problem (slahmr.synth.problem: people walking — a procedural gait, or retargeted
+mocap clips, by default the motion prior's validation clips — a walking camera, noisy keypoints
 and tracker initialisation, SfM cameras at an arbitrary scale), runs the stages with the configured
-body model (default anny) and pose prior (default the shipped open GMM), and prints one
-``name=value`` per line: time per stage, evaluations, and W-MPJPE / WA-MPJPE / PA-MPJPE / accel
-(14 evaluation joints, mm; accel in m/s^2) of the initialisation and of each stage, and the scale
-error |alpha / alpha_true - 1|.
+body model (default anny), pose prior (default the shipped open GMM) and, for stage 3, motion
+prior and initial-state GMM (default the shipped open ones), and prints one ``name=value`` per
+line: time per stage, evaluations, and W-MPJPE / WA-MPJPE / PA-MPJPE / accel (14 evaluation
+joints, mm; accel in m/s^2) of the initialisation and of each stage, and the scale error
+|alpha / alpha_true - 1|. ``seconds`` is the total of the stages run; ``stage3_cpu_seconds``
+the process CPU time of stage 3 (less sensitive to other load on the machine).
+
+``--stages 3`` alone still runs stages 1 and 2 first (stage 3 starts from stage 2); the
+unprefixed ``w_mpjpe_mm=`` ... lines are those of the last stage run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -23,8 +32,10 @@ from slahmr.body.skeleton import EVAL14_FROM_SMPL22
 from slahmr.config import step_params
 from slahmr.evaluation.metrics import Flattened, joint_metrics
 from slahmr.optim.stages import fit_stage1, fit_stage2, initial_state, world_joints
-from slahmr.priors.resolve import load_pose_prior
-from slahmr.synth.problem import make_problem
+from slahmr.priors.resolve import load_init_prior, load_motion_prior, load_pose_prior
+from slahmr.synth.problem import load_clips, make_problem
+
+VALIDATION_CLIPS = "dataset-1_walk*_happy_*,dataset-2_walk*_006,131_01"
 
 
 def metrics(pred: torch.Tensor, prob, fps: float) -> dict:
@@ -38,27 +49,43 @@ def metrics(pred: torch.Tensor, prob, fps: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--stages", default="1,2")
+    ap.add_argument("--stages", default="1,2", help="stages to run, e.g. 1,2 or 3 (3 implies 1,2)")
+    ap.add_argument("--fast", action="store_true", help="stage 3 in fast mode")
     ap.add_argument("--people", type=int, default=4)
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--camera", default="walk", choices=["walk", "pan", "static"])
+    ap.add_argument("--motion", default="gait", choices=["gait", "mocap"])
+    ap.add_argument("--mocap", default="/tmp/mocap/bandai.h5,/tmp/mocap/cmu.h5", help="clip stores for --motion mocap (comma-separated)")
+    ap.add_argument("--clips", default=VALIDATION_CLIPS, help="clip-name patterns (default: the prior's held-out walking clips)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--pose-prior", default="gmm", help="priors.pose setting (gmm = the shipped open prior)")
+    ap.add_argument("--motion-prior", default="open", help="priors.motion setting")
+    ap.add_argument("--init-gmm", default="open", help="priors.init_gmm setting")
+    ap.add_argument("--stage3", default="{}", help="steps.fit.stage3 overrides as JSON")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     stages = {int(s) for s in args.stages.split(",")}
-    p = step_params("fit")
+    if 3 in stages:
+        stages |= {1, 2}
+    over = json.loads(args.stage3)
+    if args.fast:
+        over["mode"] = "fast"
+    p = step_params("fit", {"stage3": over})
     body = load_body_model({})
     prior = load_pose_prior(args.pose_prior)
-    prob = make_problem(body, people=args.people, frames=args.frames, seed=args.seed, camera=args.camera)
+    clips = load_clips(args.mocap.split(","), args.clips.split(","), args.frames) if args.motion == "mocap" else []
+    prob = make_problem(body, people=args.people, frames=args.frames, seed=args.seed, camera=args.camera, motion=args.motion, clips=clips)
     chunk = prob.chunk
-    out = {"people": args.people, "frames": args.frames, "threads": args.threads, "body": body.name, "pose_prior": prior.kind}
+    out = {"people": args.people, "frames": args.frames, "threads": args.threads, "body": body.name, "pose_prior": prior.kind, "motion": args.motion}
+    if prob.clips:
+        out["clips"] = ",".join(prob.clips)
     t0 = time.perf_counter()
     state, base = initial_state(chunk, body, prior)
     out["init_seconds"] = time.perf_counter() - t0
-    for k, v in metrics(base["init_joints"], prob, chunk.fps).items():
+    last = metrics(base["init_joints"], prob, chunk.fps)
+    for k, v in last.items():
         out[f"init_{k}"] = v
     total = out["init_seconds"]
     if 1 in stages:
@@ -66,20 +93,49 @@ def main() -> None:
         out["stage1_seconds"] = state.run.wall_time_s
         out["stage1_evaluations"] = state.run.evaluations
         total += state.run.wall_time_s
-        for k, v in metrics(world_joints(body, state), prob, chunk.fps).items():
+        last = metrics(world_joints(body, state), prob, chunk.fps)
+        for k, v in last.items():
             out[f"stage1_{k}"] = v
     if 2 in stages:
         state = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"])
         out["stage2_seconds"] = state.run.wall_time_s
         out["stage2_evaluations"] = state.run.evaluations
         total += state.run.wall_time_s
-        for k, v in metrics(world_joints(body, state), prob, chunk.fps).items():
+        last = metrics(world_joints(body, state), prob, chunk.fps)
+        for k, v in last.items():
             out[f"stage2_{k}"] = v
-        out["stage2_w_mpjpe_mm"] = out["stage2_w_mpjpe_mm"]
-        out["alpha"] = state.alpha
+        out["stage2_alpha"] = state.alpha
+        out["stage2_scale_err"] = abs(state.alpha / prob.true_alpha - 1)
+        alpha = state.alpha
+    if 3 in stages:
+        from slahmr.optim.stage3 import fit_stage3
+
+        motion, info = load_motion_prior(args.motion_prior)
+        init_gmm, _ = load_init_prior(args.init_gmm)
+        out["motion_prior"] = f"{args.motion_prior} (width {motion.width})"
+        c0 = time.process_time()
+        res = fit_stage3(chunk, body, prior, motion, init_gmm, state, p["stage3"], p["lbfgs"], p["sigma_px"])
+        out["stage3_mode"] = p["stage3"]["mode"]
+        out["stage3_seconds"] = res.state.run.wall_time_s
+        out["stage3_cpu_seconds"] = time.process_time() - c0
+        out["stage3_steps"] = res.state.run.steps
+        out["stage3_evaluations"] = res.state.run.evaluations
+        out["stage3_final_horizon"] = res.horizons[-1] if res.horizons else 0
+        out["stage3_fallback"] = int(res.fallback)
+        if res.fallback:
+            out["stage3_fallback_reason"] = res.fallback_reason
+        out["stage3_floors"] = int(res.floors.shape[0])
+        total += res.state.run.wall_time_s
+        last = metrics(res.joints, prob, chunk.fps)
+        for k, v in last.items():
+            out[f"stage3_{k}"] = v
+        alpha = res.state.alpha
+    if 2 in stages:
+        out["alpha"] = alpha
         out["true_alpha"] = prob.true_alpha
-        out["scale_err"] = abs(state.alpha / prob.true_alpha - 1)
+        out["scale_err"] = abs(alpha / prob.true_alpha - 1)
     out["seconds"] = total
+    out.update(last)
     for k, v in out.items():
         print(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")
 

@@ -94,3 +94,32 @@ def test_no_usable_track_is_a_clear_error(tmp_path):
     with pytest.raises(InputError, match="no track has more than 20 detected frames"):
         run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=PARAMS, models=(body, IdentityPosePrior()))
     assert not (tmp_path / "stage1.h5").exists()
+
+
+def test_fit_stage3_writes_a_valid_artifact(tmp_path):
+    from stage3_models import tiny_init_gmm, tiny_motion
+
+    n = torch.get_num_threads()
+    chunk, truth, body = make_problem(B=2, T=24, sfm_scale=2.0)
+    paths = _write_inputs(tmp_path, chunk)
+    prior = IdentityPosePrior(sigma=10.0)
+    params = {**PARAMS, "threads": 1, "stage3": {"max_steps": 3, "max_iter": 3, "fallback": {"data_ratio": 1e6}}}
+    try:
+        run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=params, models=(body, prior))
+        run_fit(2, *paths.values(), tmp_path / "stage2.h5", init=tmp_path / "stage1.h5", params=params, models=(body, prior))
+        with pytest.raises(InputError, match="needs --init stage2.h5"):
+            run_fit(3, *paths.values(), tmp_path / "stage3.h5", params=params, models=(body, prior, tiny_motion(), tiny_init_gmm()))
+        s3 = run_fit(3, *paths.values(), tmp_path / "stage3.h5", init=tmp_path / "stage2.h5", params=params,
+                     models=(body, prior, tiny_motion(), tiny_init_gmm()))
+    finally:
+        torch.set_num_threads(n)
+    s2 = artifacts.read(tmp_path / "stage2.h5", "stage2")
+    assert s3.attrs["stage"] == 3 and s3.dims["B"] == 2 and s3.dims["T"] == 24 and not s3.attrs["fallback"]
+    assert s3.attrs["fallbacks"] == 0 and s3.attrs["mode"] == "full" and s3.attrs["steps"] == 3
+    for k in ("trans", "root_orient", "pose_body", "joints", "shape", "cam_R", "intrins"):  # the stage-2 layout
+        assert s3[k].shape == s2[k].shape
+    assert s3["contacts"].shape == (2, 24, 22) and s3["track_mask"].all()
+    assert s3["floor_planes"].shape == (1, 3) and s3["floor_index"].tolist() == [0, 0]
+    assert len(s3["horizon"]) == len(s3["losses/total"]) == 4
+    np.testing.assert_allclose(s3["cam_t"], chunk.cam_t.numpy() * float(s3["alpha"]), rtol=1e-5)
+    assert s3.provenance["inputs"]["init"] == s2.content_digest

@@ -82,3 +82,6 @@ class IdentityPosePrior:
 
     def energy(self, z):
         return (z**2).sum(-1) / self.sigma**2
+
+    def pose_energy(self, pose_body):
+        return self.energy(self.encode(pose_body))

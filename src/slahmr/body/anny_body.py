@@ -393,9 +393,13 @@ class AnnyBody(BodyModel):
 
     def keypoints(self, root_orient, pose_body, trans, shape, layout: str = "coco17") -> Tensor:
         """Fast path: the skinned mesh's COCO keypoints from 22 transforms and per-shape moments."""
+        return keypoint_layout(self.joints_keypoints(root_orient, pose_body, trans, shape)[1], layout)
+
+    def joints_keypoints(self, root_orient, pose_body, trans, shape) -> tuple[Tensor, Tensor]:
+        """Fast path for both: one FK of the T-pose rest joints gives the joints and the keypoints."""
         coeffs = self.blend_coefficients(shape)
         h = blend_shapes(self.joint_template, self.joint_dirs, coeffs)
         H, A = tpose_from_apose(h)
         G, X = forward_kinematics(local_rotmats(root_orient, pose_body), H, SMPL_PARENTS)
-        kp = self._keypoints_from_transforms(coeffs, h, G @ A, X) + trans[..., None, :]
-        return keypoint_layout(kp, layout)
+        t = trans[..., None, :]
+        return X + t, self._keypoints_from_transforms(coeffs, h, G @ A, X) + t

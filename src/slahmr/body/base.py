@@ -71,6 +71,12 @@ class BodyModel(torch.nn.Module, ABC):
         """The 22 joints without skinning (the fast path), (..., 22, 3)."""
         return self.forward(root_orient, pose_body, trans, shape, keypoints=False).joints
 
+    def joints_keypoints(self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, shape: Tensor) -> tuple[Tensor, Tensor]:
+        """The 22 joints and the COCO-17 keypoints together, ``((..., 22, 3), (..., 17, 3))``
+        (backends override this with one pass of their fast path)."""
+        out = self.forward(root_orient, pose_body, trans, shape, keypoints=True)
+        return out.joints, out.keypoints
+
     def keypoints(
         self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, shape: Tensor, layout: str = "coco17"
     ) -> Tensor:

@@ -1,7 +1,7 @@
 """``slahmr fit``: run one optimisation stage on one chunk and write ``stage<N>.h5``.
 
-Stage 1 starts from the tracker (world initialisation), stage 2 from ``stage1.h5``. Both are
-deterministic for a fixed seed and thread count.
+Stage 1 starts from the tracker (world initialisation), stage 2 from ``stage1.h5``, stage 3
+(the motion prior) from ``stage2.h5``. All are deterministic for a fixed seed and thread count.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import torch
 
 from .. import InputError, artifacts
 from ..config import parse_params_arg, step_params
-from .io import stage_attrs, stage_data, state_from_artifact, write_stage
+from .io import stage3_attrs, stage3_data, stage_attrs, stage_data, state_from_artifact, write_stage
 from .scene import load_chunk
 from .stages import fit_stage1, fit_stage2, initial_state, world_joints
 
@@ -41,6 +41,24 @@ def load_models(body_cfg: Mapping[str, Any] | None, priors_cfg: Mapping[str, Any
     return body, prior
 
 
+def load_motion_models(priors_cfg: Mapping[str, Any] | None, dtype: torch.dtype):
+    """The configured HuMoR model, its description and the initial-state GMM (stage 3)."""
+    from ..config import section_params
+    from ..priors.resolve import load_init_prior, load_motion_prior
+
+    priors = section_params("priors", priors_cfg or {})
+    motion, info = load_motion_prior(priors["motion"])
+    init_gmm, _ = load_init_prior(priors["init_gmm"])
+    arch = motion.arch
+    desc = f"{priors['motion']} ({'official' if info['official'] else 'slahmr'}, width {arch['width']}, depth {arch['depth']})"
+    return motion.to(dtype), init_gmm, desc
+
+
+def _check_tracks(init, prev, chunk) -> None:
+    if list(prev["track_ids"]) != chunk.track_ids:
+        raise InputError(f"{init}: tracks {list(prev['track_ids'])} differ from this chunk's {chunk.track_ids}")
+
+
 def run_fit(
     stage: int,
     frames: str | Path,
@@ -56,10 +74,22 @@ def run_fit(
     seed: int = 0,
     models=None,
 ) -> artifacts.Artifact:
-    """Run stage 1 or 2 and write its artifact. ``models`` = (body, pose prior) to reuse loaded ones."""
+    """Run stage 1, 2 or 3 and write its artifact.
+
+    ``models`` reuses loaded models: (body, pose prior) for stages 1-2, (body, pose prior,
+    motion prior, initial-state GMM) for stage 3.
+    """
+    if stage not in (1, 2, 3):
+        raise InputError(f"stage {stage}: slahmr fit runs stages 1, 2 and 3")
     p = step_params("fit", params)
     dtype = _setup(p, seed)
-    body, prior = models if models is not None else load_models(body_cfg, priors_cfg, dtype)
+    motion_desc = "given"
+    if models is None:
+        models = load_models(body_cfg, priors_cfg, dtype)
+        if stage == 3:
+            motion, init_gmm, motion_desc = load_motion_models(priors_cfg, dtype)
+            models = (*models, motion, init_gmm)
+    body, prior = models[:2]
     chunk = load_chunk(frames, tracks, keypoints, cameras, p["min_track_frames"], p["max_tracks"], dtype=dtype)
     log.info("%s: %d tracks x %d frames (%s cameras)", out, chunk.B, chunk.T, chunk.camera_method)
     inputs = {"frames": frames, "tracks": tracks, "keypoints": keypoints, "cameras": cameras}
@@ -80,15 +110,14 @@ def run_fit(
         if init is None:
             raise InputError("stage 2 needs --init stage1.h5")
         prev = artifacts.read(init, "stage1")
-        if list(prev["track_ids"]) != chunk.track_ids:
-            raise InputError(f"{init}: tracks {list(prev['track_ids'])} differ from this chunk's {chunk.track_ids}")
+        _check_tracks(init, prev, chunk)
         inputs["init"] = init
         state = state_from_artifact(prev, dtype)
         result = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"])
         opt_scale = bool(p["stage2"]["opt_scale"]) and chunk.opt_scale
         extra = {}
     else:
-        raise InputError(f"stage {stage}: slahmr fit runs stages 1 and 2 (stage 3: slahmr fit --stage 3)")
+        return _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc)
     if result.run.diverged:
         flags.append(f"diverged at step {result.run.diverged_step}; kept the last good state")
     joints = world_joints(body, result)
@@ -104,13 +133,38 @@ def run_fit(
     return art
 
 
+def _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc) -> artifacts.Artifact:
+    from .stage3 import fit_stage3, stage3_config
+
+    if init is None:
+        raise InputError("stage 3 needs --init stage2.h5")
+    if len(models) != 4:
+        raise InputError("stage 3 needs (body, pose prior, motion prior, initial-state GMM) models")
+    body, prior, motion, init_gmm = models
+    prev = artifacts.read(init, "stage2")
+    _check_tracks(init, prev, chunk)
+    inputs["init"] = init
+    state = state_from_artifact(prev, chunk.keypoints.dtype)
+    cfg = p["stage3"]
+    res = fit_stage3(chunk, body, prior, motion, init_gmm, state, cfg, p["lbfgs"], p["sigma_px"])
+    opt_scale = bool(stage3_config(cfg)["opt_scale"]) and chunk.opt_scale
+    attrs = stage3_attrs(chunk, res, opt_scale, getattr(body, "name", "?"), getattr(prior, "kind", "?"), motion_desc, cfg["mode"])
+    art = write_stage(out, 3, stage3_data(chunk, res), attrs, record, inputs)
+    log.info(
+        "%s: stage 3 (%s), %d steps, %d evaluations, %.1f s, alpha=%.4f, %d floor(s)%s",
+        out, cfg["mode"], res.state.run.steps, res.state.run.evaluations, res.state.run.wall_time_s, res.state.alpha,
+        res.floors.shape[0], f" (fallback: {res.fallback_reason})" if res.fallback else "",
+    )
+    return art
+
+
 def add_arguments(p) -> None:
-    p.add_argument("--stage", type=int, required=True, choices=(1, 2), help="stage to run")
+    p.add_argument("--stage", type=int, required=True, choices=(1, 2, 3), help="stage to run")
     p.add_argument("--frames", required=True, help="frames.h5 of the sequence")
     p.add_argument("--tracks", required=True, help="tracks.h5 of the sequence")
     p.add_argument("--keypoints", required=True, help="keypoints.h5 of the sequence")
     p.add_argument("--cameras", required=True, help="cameras.h5 of the chunk")
-    p.add_argument("--init", help="previous stage's artifact (stage 2: stage1.h5)")
+    p.add_argument("--init", help="previous stage's artifact (stage 2: stage1.h5, stage 3: stage2.h5)")
     p.add_argument("--out", required=True, help="output stage<N>.h5")
     p.add_argument("--params", help="steps.fit parameters as JSON, or @file")
     p.add_argument("--body", help="the config's body section as JSON, or @file")
@@ -125,6 +179,9 @@ def run(args) -> int:
         priors_cfg=parse_params_arg(args.priors), seed=args.seed,
     )
     a = art.attrs
+    extra = ""
+    if a["stage"] == 3:
+        extra = f", {art.dims['F']} floor(s)" + (f", FELL BACK to stage 2: {a['fallback_reason']}" if a["fallback"] else "")
     print(f"{art.path}: stage {a['stage']}, {art.dims['B']} tracks x {art.dims['T']} frames, "
-          f"{a['steps']} steps in {a['wall_time_s']:.1f} s, alpha={float(art['alpha']):.4f}")
+          f"{a['steps']} steps in {a['wall_time_s']:.1f} s, alpha={float(art['alpha']):.4f}{extra}")
     return 0

@@ -78,6 +78,40 @@ def state_from_artifact(art: artifacts.Artifact, dtype=torch.float32) -> FitStat
     )
 
 
+def stage3_data(chunk: Chunk, res) -> dict[str, Any]:
+    """The datasets of ``stage3.h5`` (a :class:`~slahmr.optim.stage3.Stage3Result`)."""
+    data = stage_data(chunk, res.state, res.joints)
+    data.update(
+        {
+            "contacts": _np(res.contacts),
+            "track_mask": res.track_mask.numpy().astype(bool),
+            "floor_planes": _np(res.floors),
+            "floor_index": res.floor_index.numpy().astype(np.int64),
+            "latent_motion": _np(res.latents),
+            "horizon": np.asarray(res.horizons, dtype=np.int64),
+        }
+    )
+    return data
+
+
+def stage3_attrs(chunk: Chunk, res, opt_scale: bool, body_backend: str, pose_prior: str, motion_prior: str, mode: str) -> dict:
+    attrs = stage_attrs(3, chunk, res.state.run, opt_scale, body_backend, pose_prior, res.flags)
+    attrs.update(
+        {
+            "mode": mode,
+            "motion_prior": motion_prior,
+            "fallback": bool(res.fallback),
+            "fallback_reason": res.fallback_reason,
+            "fallbacks": int(res.fallback),
+            "data_error_px2": float(res.data_error_px2),
+            "stage2_data_error_px2": float(res.stage2_data_error_px2),
+            "max_defect_m": float(res.max_defect_m),
+            "schedule_log": [list(e) for e in res.schedule_log],
+        }
+    )
+    return attrs
+
+
 def write_stage(
     path: str | Path,
     stage: int,

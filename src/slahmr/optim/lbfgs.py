@@ -66,12 +66,19 @@ def run_lbfgs(
     history_size: int = 100,
     tolerance_change: float = 1e-9,
     desc: str = "fit",
+    before_step: Callable[[int], None] | None = None,
+    after_step: Callable[[int, Mapping[str, float]], bool] | None = None,
 ) -> RunLog:
     """Minimise ``sum_k w_k terms_fn()[k]`` over ``params`` for ``n_steps`` L-BFGS steps.
 
     ``terms_fn`` returns the unweighted terms (scalars). The log records the weighted terms and the
     total after every step. Stops early when a step changes the loss by less than
     ``tolerance_change`` (relative), flagged ``converged``.
+
+    A schedule (stage 3's horizon) plugs in through the hooks: ``before_step(step)`` runs before
+    each step (the objective may change between steps: one optimiser, as the official code), and
+    ``after_step(step, unweighted terms and "total")`` after each good step; when it is given it
+    replaces the tolerance test, and returning True stops the loop (flagged ``converged``).
     """
     run = RunLog()
     t0 = time.perf_counter()
@@ -102,6 +109,8 @@ def run_lbfgs(
     prev = float(init_total)
     saved = [p.detach().clone() for p in params]
     for step in progress(range(n_steps), desc=desc, total=n_steps, unit="step"):
+        if before_step is not None:
+            before_step(step)
         opt.step(closure)
         loss = float(last_terms.get("total", float("nan")))
         if not math.isfinite(loss) or not _finite(params):
@@ -109,12 +118,16 @@ def run_lbfgs(
                 for p, s in zip(params, saved):
                     p.copy_(s)
             run.diverged, run.diverged_step = True, step
-            log.warning("%s: non-finite loss or parameters at step %d; restored step %d and stopped", desc, step, step - 1)
+            log.warning("%s: non-finite loss or parameters at step %d; restored the last good step and stopped", desc, step)
             break
         run.steps = step + 1
         run.record({**{k: weights.get(k, 0.0) * float(v) for k, v in last_terms.items() if k != "total"}, "total": loss})
         saved = [p.detach().clone() for p in params]
-        if abs(prev - loss) <= tolerance_change * max(1.0, abs(prev)):
+        if after_step is not None:
+            if after_step(step, {**{k: float(v) for k, v in last_terms.items() if k != "total"}, "total": loss}):
+                run.converged = True
+                break
+        elif abs(prev - loss) <= tolerance_change * max(1.0, abs(prev)):
             run.converged = True
             break
         prev = loss

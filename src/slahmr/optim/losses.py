@@ -122,3 +122,22 @@ def contact_height(heights: Tensor, contacts: Tensor, mask: Tensor, threshold: f
         heights (BxTxJ): signed joint heights above the floor (metres); contacts (BxTxJ); mask (BxT).
     """
     return masked_sum((contacts * torch.relu(heights.abs() - threshold)).sum(-1), mask)
+
+
+def state_defect(pred, target, mask: Tensor, fps: float) -> Tensor:
+    """Continuity of rollout segments: ``0.5 sum ||pred - target||^2`` over every state component.
+
+    Positions (trans, joints) in metres, rotations (root and body, as matrices) by their
+    Frobenius difference, velocities multiplied by ``1 / fps`` (per-frame displacements), each
+    component with weight 1 (HuMoR's training loss weights its components equally).
+
+    Args:
+        pred, target: :class:`~slahmr.priors.state.MotionState` with batch shape (B, K);
+        mask (BxK): defects that count.
+    """
+    h2 = 1.0 / (fps * fps)
+    total = pred.trans.new_zeros(())
+    for name, scale in (("trans", 1.0), ("trans_vel", h2), ("root_orient", 1.0), ("root_orient_vel", h2), ("pose_body", 1.0), ("joints", 1.0), ("joints_vel", h2)):
+        d = getattr(pred, name) - getattr(target, name)
+        total = total + scale * masked_sum((d * d).reshape(*d.shape[:2], -1).sum(-1), mask)
+    return 0.5 * total

@@ -250,6 +250,20 @@ $defs:
     type: number
     minimum: 0
 
+  horizon_schedule:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: "the chunked horizon (official MotionOptimizerChunks and StageOptimizer bookkeeping; docs/optimisation.md)"
+    properties:
+      chunk_size: {type: integer, minimum: 1, default: 10, description: frames added to the horizon per advance}
+      init_steps: {type: integer, minimum: 0, default: 20, description: steps at the first horizon unless the loss stalls earlier}
+      chunk_steps: {type: integer, minimum: 1, default: 20, description: the horizon grows at least every this many steps}
+      max_chunk_steps: {type: integer, minimum: 1, default: 20, description: "steps after the last advance before an advance is forced; also the final steps at the full horizon"}
+      min_chunk_steps: {type: integer, minimum: 0, default: 5, description: a stalled loss advances the horizon only after more than this many steps at it}
+      small_change: {type: number, default: 20.0, description: a loss decrease below this counts as stalled}
+      neg_change: {type: number, default: 100.0, description: with a negative loss, a decrease below this counts as stalled}
+
   fit:
     type: object
     default: {}
@@ -306,6 +320,78 @@ $defs:
               joints3d_smooth: {$ref: "#/$defs/fit_weight", default: 10.0}
               pose_prior: {$ref: "#/$defs/fit_weight", default: 0.04}
               shape_prior: {$ref: "#/$defs/fit_weight", default: 0.05, description: multiplied by the number of frames T}
+      stage3:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: >
+          motion-prior optimisation (docs/optimisation.md): per-track first state, transition latents,
+          shape, floor(s) and alpha, rolled out by HuMoR over a horizon grown in chunks. Official weights and schedule.
+        properties:
+          mode:
+            enum: [full, fast]
+            default: full
+            description: "full: the official schedule; fast: the `fast` settings merged over these"
+          opt_scale: {type: boolean, default: true, description: optimise alpha (never for static, rotation-only or metric cameras)}
+          fps: {type: number, exclusiveMinimum: 0, default: 30, description: frame rate of the motion prior (velocities use it)}
+          contact_height_threshold: {type: number, minimum: 0, default: 0.08, description: "metres; contacting joints may be this far from the floor for free"}
+          max_steps: {type: [integer, "null"], minimum: 1, default: null, description: "cap on the outer steps (null: the schedule's own limit, 20 + 20 (ceil(S/10) + 1))"}
+          max_iter: {type: [integer, "null"], minimum: 1, default: null, description: "L-BFGS iterations per outer step (null: steps.fit.lbfgs.max_iter, officially 20)"}
+          segment_frames:
+            type: integer
+            minimum: 0
+            default: 10
+            description: >
+              0: the official formulation, one rollout per track from its first state (sequential over the whole horizon);
+              L > 0: rollout segments of L frames whose start states are variables tied by the continuity term
+              (multiple shooting; segments roll out in parallel, L sequential steps)
+          weights:
+            type: object
+            default: {}
+            additionalProperties: false
+            properties:
+              joints2d: {$ref: "#/$defs/fit_weight", default: 0.001}
+              pose_prior: {$ref: "#/$defs/fit_weight", default: 0.04, description: on the re-encoded rolled-out poses}
+              shape_prior: {$ref: "#/$defs/fit_weight", default: 0.05, description: multiplied by the number of frames T}
+              motion_prior: {$ref: "#/$defs/fit_weight", default: 0.075, description: HuMoR transition NLL}
+              init_motion_prior: {$ref: "#/$defs/fit_weight", default: 0.075, description: "initial-state GMM NLL, multiplied by max(1, S / horizon)"}
+              joint_consistency: {$ref: "#/$defs/fit_weight", default: 100.0, description: body-model joints vs HuMoR-regressed joints}
+              bone_length: {$ref: "#/$defs/fit_weight", default: 2000.0, description: bone lengths of the regressed joints constant over time}
+              contact_vel: {$ref: "#/$defs/fit_weight", default: 100.0, description: joints in contact do not slide}
+              contact_height: {$ref: "#/$defs/fit_weight", default: 10.0, description: joints in contact touch the floor}
+              continuity: {$ref: "#/$defs/fit_weight", default: 10000.0, description: "segmented formulation: each segment's predicted end state vs the next segment's start (not an official term)"}
+          schedule:
+            $ref: "#/$defs/horizon_schedule"
+          floor:
+            type: object
+            default: {}
+            additionalProperties: false
+            properties:
+              init:
+                enum: [fit, official]
+                default: fit
+                description: "fit: planes fitted to stage 2's feet; official: the official fixed start [0, 0.5, 0] (the plane y = 0.5)"
+              cluster_gap: {type: number, default: 0.5, description: "metres; tracks whose feet are further apart in height get separate floors (<= 0: one shared floor)"}
+              min_points: {type: integer, minimum: 1, default: 10, description: a track with fewer foot points joins the nearest floor and does not start one}
+          fallback:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: "stage 2's result is kept when stage 3's final 2D error e3 > data_ratio * e2 + slack_px^2 (px^2 per observed coordinate), or on numerical failure"
+            properties:
+              data_ratio: {type: number, minimum: 0, default: 2.0}
+              slack_px: {type: number, minimum: 0, default: 2.0}
+          fast:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: settings merged over these when mode is fast
+            properties:
+              max_steps: {type: [integer, "null"], minimum: 1, default: null}
+              max_iter: {type: [integer, "null"], minimum: 1, default: 5}
+              segment_frames: {type: integer, minimum: 0, default: 10}
+              schedule:
+                $ref: "#/$defs/horizon_schedule"
   tracks:
     type: object
     default: {}

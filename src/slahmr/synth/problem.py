@@ -1,7 +1,11 @@
 """Array-level synthetic fitting problems with a known answer (no rendering).
 
-For benchmarks and tests of the optimisation stages: ``B`` people walking (or standing) on a
-floor, a moving camera, and what a tracker and a 2D detector would report, with realistic noise:
+For benchmarks and tests of the optimisation stages: ``B`` people on a floor, a moving camera, and
+what a tracker and a 2D detector would report, with realistic noise. People move either with a
+procedural gait (``motion="gait"``: needs no data, but its poses are far from real motion — the
+open pose prior gives them an energy of ~390 against ~60 for mocap) or with retargeted mocap
+clips (``motion="mocap"``: clips of a clip store, :func:`load_clips`), placed at a random heading
+and position:
 
 * 2D keypoints: the body model's COCO-17 keypoints projected, plus pixel noise, confidences,
   random dropouts and truncation at the image border; people enter and leave the view;
@@ -18,7 +22,10 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+import fnmatch
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -40,6 +47,77 @@ class Problem:
     root_orient: Tensor  # (B,T,3) true, first-camera world
     trans: Tensor  # (B,T,3)
     pose_body: Tensor  # (B,T,21,3)
+    clips: list[str] = field(default_factory=list)  # the mocap clip (and first frame) of each person
+
+
+@dataclass
+class Clip:
+    """One retargeted mocap clip in its z-up world (floor z = 0, metres), at the problem's fps."""
+
+    name: str
+    root_orient: Tensor  # (N,3)
+    pose_body: Tensor  # (N,21,3)
+    trans: Tensor  # (N,3)
+    shape: Tensor  # (S,)
+
+
+def load_clips(stores: Sequence[str | Path], patterns: Sequence[str] = ("*",), min_frames: int = 0) -> list[Clip]:
+    """Clips of clip stores (``slahmr mocap import``) whose names match any fnmatch pattern.
+
+    Args:
+        stores: clip-store files. patterns: clip-name patterns (e.g. the prior's validation clips).
+        min_frames: skip shorter clips.
+    Returns:
+        the clips, sorted by name (float64).
+    """
+    from ..mocap.store import read_store
+
+    out = []
+    for path in stores:
+        store = read_store(path)
+        for name in store.names:
+            if not any(fnmatch.fnmatchcase(name, p) for p in patterns):
+                continue
+            c = store.clip(name)
+            if len(c["trans"]) < min_frames:
+                continue
+            t = lambda k: torch.as_tensor(np.asarray(c[k]), dtype=torch.float64)  # noqa: E731
+            out.append(Clip(name, t("root_orient"), t("pose_body"), t("trans"), t("shape")))
+    return sorted(out, key=lambda c: c.name)
+
+
+def _rot_z(yaw: Tensor) -> Tensor:
+    return rotvec_to_rotmat(torch.stack([torch.zeros_like(yaw), torch.zeros_like(yaw), yaw], -1))
+
+
+def _mocap_people(body64: BodyModel, clips: Sequence[Clip], B: int, T: int, start: Tensor, heading: Tensor, g: torch.Generator):
+    """People animated by clips: person b plays clip ``order[b mod len(clips)]`` (a seeded
+    permutation) from a random first frame, turned by ``heading[b]`` about z, its mean floor
+    position moved to ``start[b]``.
+
+    Returns ``(root (B,T,3), pose (B,T,21,3), trans (B,T,3), shape (B,S), names)``, z-up world.
+    """
+    if not clips:
+        raise ValueError("motion='mocap' needs clips (see load_clips)")
+    roots, poses, transs, shapes, names = [], [], [], [], []
+    order = torch.randperm(len(clips), generator=g).tolist()
+    for b in range(B):
+        c = clips[order[b % len(clips)]]
+        n = len(c.trans)
+        if n < T:
+            raise ValueError(f"clip {c.name} has {n} frames, the problem needs {T}")
+        a = int(torch.randint(0, n - T + 1, (1,), generator=g))
+        Rz = _rot_z(heading[b])
+        R = Rz @ rotvec_to_rotmat(c.root_orient[a : a + T])
+        J0 = body64.rest_joints(c.shape)[0]
+        pelvis = (c.trans[a : a + T] + J0) @ Rz.T  # the pelvis moves with the rotation, not trans
+        shift = torch.cat([start[b] - pelvis[:, :2].mean(0), torch.zeros(1, dtype=pelvis.dtype)])
+        roots.append(rotmat_to_rotvec(R))
+        poses.append(c.pose_body[a : a + T])
+        transs.append(pelvis + shift - J0)
+        shapes.append(c.shape)
+        names.append(f"{c.name}@{a}")
+    return torch.stack(roots), torch.stack(poses), torch.stack(transs), torch.stack(shapes), names
 
 
 def _gait(T: int, fps: float, speed: float, phase: float, g: torch.Generator) -> Tensor:
@@ -92,8 +170,14 @@ def make_problem(
     height: int = 480,
     focal: float = 500.0,
     dtype: torch.dtype = torch.float32,
+    motion: str = "gait",
+    clips: Sequence[Clip] = (),
 ) -> Problem:
-    """A seeded synthetic problem (see the module docstring). ``camera``: walk | pan | static."""
+    """A seeded synthetic problem (see the module docstring).
+
+    ``camera``: walk | pan | static. ``motion``: gait (procedural) | mocap (``clips`` from
+    :func:`load_clips`, each at least ``frames`` long and at ``fps``).
+    """
     g = torch.Generator().manual_seed(seed)
     B, T = people, frames
     D = torch.float64
@@ -103,22 +187,29 @@ def make_problem(
     speeds = torch.tensor([0.0, 0.8, 1.2, 1.0, 0.6, 1.4][:B] if B <= 6 else [1.0] * B, dtype=D)
     heading = 2 * math.pi * torch.rand(B, generator=g, dtype=D)
     start = torch.stack([torch.rand(B, generator=g, dtype=D) * 4 - 2, 4 + torch.rand(B, generator=g, dtype=D) * 4], -1)
-    pose = torch.stack([_gait(T, fps, float(speeds[b]), float(2 * math.pi * torch.rand(1, generator=g)), g) for b in range(B)])
     t = torch.arange(T, dtype=D) / fps
-    turn = 0.3 * torch.randn(B, 1, generator=g, dtype=D) * t  # slow turns
-    yaw = heading[:, None] + turn
-    dirs = torch.stack([-torch.sin(yaw), torch.cos(yaw)], -1)  # walking direction on the floor
-    step = speeds[:, None, None] * dirs / fps
-    xy = start[:, None] + torch.cumsum(step, dim=1) - step[:, :1]
-    # root orientation: SMPL faces +z; in the z-up world it should face the walking direction
-    Rz = rotvec_to_rotmat(torch.stack([torch.zeros_like(yaw), torch.zeros_like(yaw), yaw], -1))
-    R_root = Rz @ rotvec_to_rotmat(torch.tensor([math.pi / 2, 0.0, 0.0], dtype=D))  # SMPL y-up -> z-up, facing +y
-    root = rotmat_to_rotvec(R_root)
-    trans = torch.cat([xy, torch.zeros(B, T, 1, dtype=D)], -1)
+    names: list[str] = []
+    if motion == "mocap":
+        root, pose, trans, shape, names = _mocap_people(body64, clips, B, T, start, heading, g)
+        R_root = rotvec_to_rotmat(root)
+    elif motion == "gait":
+        pose = torch.stack([_gait(T, fps, float(speeds[b]), float(2 * math.pi * torch.rand(1, generator=g)), g) for b in range(B)])
+        turn = 0.3 * torch.randn(B, 1, generator=g, dtype=D) * t  # slow turns
+        yaw = heading[:, None] + turn
+        dirs = torch.stack([-torch.sin(yaw), torch.cos(yaw)], -1)  # walking direction on the floor
+        step = speeds[:, None, None] * dirs / fps
+        xy = start[:, None] + torch.cumsum(step, dim=1) - step[:, :1]
+        # root orientation: SMPL faces +z; in the z-up world it should face the walking direction
+        R_root = _rot_z(yaw) @ rotvec_to_rotmat(torch.tensor([math.pi / 2, 0.0, 0.0], dtype=D))  # SMPL y-up -> z-up, facing +y
+        root = rotmat_to_rotvec(R_root)
+        trans = torch.cat([xy, torch.zeros(B, T, 1, dtype=D)], -1)
+    else:
+        raise ValueError(f"motion {motion!r}: gait | mocap")
     with torch.no_grad():
-        J = body64.joints(root, pose, trans, shape[:, None])
-        lowest = J[..., [7, 8, 10, 11], 2].amin(dim=(-1, -2))  # feet on the floor at z = 0
-        trans[..., 2] -= lowest[:, None]
+        if motion == "gait":
+            J = body64.joints(root, pose, trans, shape[:, None])
+            lowest = J[..., [7, 8, 10, 11], 2].amin(dim=(-1, -2))  # feet on the floor at z = 0
+            trans[..., 2] -= lowest[:, None]
         J = body64.joints(root, pose, trans, shape[:, None])
         kp_w = body64.keypoints(root, pose, trans, shape[:, None])
 
@@ -201,4 +292,4 @@ def make_problem(
     # trans in the first-camera world: pelvis' = R0 (J0s + trans) + t0 = J0s + trans'
     J0s = body64.rest_joints(shape)[:, 0]
     trans_c0 = to_cam0(trans + J0s[:, None]) - J0s[:, None]
-    return Problem(chunk, f(J_c0), vis >= 0, true_alpha, f(root_c0), f(trans_c0), f(pose))
+    return Problem(chunk, f(J_c0), vis >= 0, true_alpha, f(root_c0), f(trans_c0), f(pose), names)

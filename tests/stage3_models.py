@@ -17,9 +17,10 @@ from toy_body import IdentityPosePrior
 D = torch.float64
 
 
-def tiny_motion(scale: float = 0.2) -> HumorModel:
-    """A width-32 HuMoR with deterministic small weights (rollouts stay finite), frozen."""
-    m = fill_module(HumorModel(width=32, depth=2, decoder_depth=2).double()).eval()
+def tiny_motion(scale: float = 0.2, width: int = 32, exact_heading: bool = False) -> HumorModel:
+    """A narrow HuMoR with deterministic small weights (rollouts stay finite), frozen. (Width 32 has
+    one channel per GroupNorm group in the decoder's last layer: use >= 64 for a single track.)"""
+    m = fill_module(HumorModel(width=width, depth=2, decoder_depth=2, exact_heading=exact_heading).double()).eval()
     with torch.no_grad():
         for name, p in m.named_parameters():
             if "decoder" in name and p.dim() == 2:

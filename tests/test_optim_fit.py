@@ -123,3 +123,36 @@ def test_fit_stage3_writes_a_valid_artifact(tmp_path):
     assert len(s3["horizon"]) == len(s3["losses/total"]) == 4
     np.testing.assert_allclose(s3["cam_t"], chunk.cam_t.numpy() * float(s3["alpha"]), rtol=1e-5)
     assert s3.provenance["inputs"]["init"] == s2.content_digest
+
+
+def test_cli_fit_stage3_loads_the_configured_priors(tmp_path, capsys):
+    """`slahmr fit --stage 3` with prior files given by path (anny body, tiny random priors)."""
+    import json
+
+    from slahmr.cli import main
+    from slahmr.priors.gmm import save_gmm
+    from slahmr.priors.humor import save_humor
+    from slahmr.priors.pose import fit_pose_gmm
+    from stage3_models import tiny_init_gmm, tiny_motion
+
+    chunk, _, _ = make_problem(B=1, T=22, sfm_scale=2.0)
+    paths = _write_inputs(tmp_path, chunk)
+    meta = {"skeleton": "anny", "body_backends": ["anny"], "fps": 30}
+    save_humor(tmp_path / "motion.pt", tiny_motion(width=64).float(), meta)
+    save_gmm(tmp_path / "init.npz", tiny_init_gmm(), meta)
+    poses = 0.2 * np.random.default_rng(0).normal(size=(300, 21, 3))
+    fit_pose_gmm(poses, n_components=2, seed=0).save(tmp_path / "pose.npz", meta)
+    priors = json.dumps({"motion": str(tmp_path / "motion.pt"), "init_gmm": str(tmp_path / "init.npz"), "pose": str(tmp_path / "pose.npz")})
+    params = json.dumps({"stage1": {"steps": 2}, "stage2": {"steps": 2}, "stage3": {"max_steps": 2, "max_iter": 2}})
+    common = [f"--{k}={v}" for k, v in paths.items()] + ["--priors", priors, "--params", params]
+    n = torch.get_num_threads()
+    try:
+        assert main(["fit", "--stage", "1", "--out", str(tmp_path / "stage1.h5"), *common]) == 0
+        assert main(["fit", "--stage", "2", "--out", str(tmp_path / "stage2.h5"), "--init", str(tmp_path / "stage1.h5"), *common]) == 0
+        assert main(["fit", "--stage", "3", "--out", str(tmp_path / "stage3.h5"), "--init", str(tmp_path / "stage2.h5"), *common]) == 0
+    finally:
+        torch.set_num_threads(n)
+    out = capsys.readouterr().out
+    assert "stage 3, 1 tracks x 22 frames" in out and "floor(s)" in out
+    s3 = artifacts.read(tmp_path / "stage3.h5", "stage3")
+    assert s3.attrs["body_backend"] == "anny" and "motion.pt" in s3.attrs["motion_prior"] and "width 64" in s3.attrs["motion_prior"]

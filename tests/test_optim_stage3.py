@@ -302,3 +302,26 @@ def test_a_forced_failure_falls_back_to_stage2(start):
     assert res.fallback and "numerical failure" in res.fallback_reason
     torch.testing.assert_close(res.joints, torch.as_tensor(res.joints))  # finite stage-2 joints
     assert torch.isfinite(res.state.trans).all() and torch.equal(res.state.trans, s2.trans)
+
+
+def test_segments_reproduce_the_single_rollout_when_activated(start):
+    """Multiple shooting, activated from the rollout, is the official rollout (and the continuity term 0)."""
+    chunk, truth, body, prior, s2, p = start
+    ch = chunk.__class__(**{**chunk.__dict__, "vis": chunk.vis.clone(), "keypoints": chunk.keypoints.clone()})
+    scene1, v1, _ = _scene((ch, *start[1:]), mask_second=False)
+    scene1.motion = tiny_motion(exact_heading=True)  # (HuMoR's heading numerics differ by ~1e-6 m between the two)
+    scene5 = MotionScene(scene1.chunk, body, prior, scene1.motion, scene1.init_gmm, scene1.floor_index, segment_frames=5)
+    v1 = scene1.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, v1.floors)
+    v5 = scene5.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, v1.floors)
+    assert v5.segments == 5 and v5.seg_trans.shape == (2, 4, 3)
+    assert scene5.activate_segments(v5, 0, 24) and not scene5.activate_segments(v5, 24, 24)
+    a, b = scene1.predict(v1, 24), scene5.predict(v5, 24)
+    for x, y in ((a.trans_w, b.trans_w), (a.joints_w, b.joints_w), (a.joints_reg, b.joints_reg), (a.contacts, b.contacts), (a.prior_mean, b.prior_mean)):
+        torch.testing.assert_close(x, y, atol=1e-8, rtol=0)
+    t = scene5.terms(v5, b)
+    assert float(t["continuity"]) < 1e-12 and b.seg_mask.all()
+    assert float(scene1.terms(v1, a)["continuity"]) == 0.0
+    # moving a start 10 cm breaks continuity there and, as the rollout moves along (translation
+    # equivariance), at the next start: 2 tracks x 2 defects of 0.1 m
+    v5.seg_trans[:, 1, 0] += 0.1
+    assert float(scene5.terms(v5, scene5.predict(v5, 24))["continuity"]) == pytest.approx(0.5 * 2 * 2 * 0.01, rel=1e-6)

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),
     "tracks": ("slahmr.tracks", "import PHALP / 4D-Humans / track_preds tracks onto the frames -> tracks.h5"),
     "keypoints": ("slahmr.keypoints", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),
+    "fit": ("slahmr.optim.cli", "optimisation stage 1 (root), 2 (smooth) or 3 (motion prior) of one chunk -> stage<N>.h5"),
     "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
     "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),

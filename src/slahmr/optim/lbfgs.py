@@ -66,7 +66,7 @@ def run_lbfgs(
     history_size: int = 100,
     tolerance_change: float = 1e-9,
     desc: str = "fit",
-    before_step: Callable[[int], None] | None = None,
+    before_step: Callable[[int], bool | None] | None = None,
     after_step: Callable[[int, Mapping[str, float]], bool] | None = None,
 ) -> RunLog:
     """Minimise ``sum_k w_k terms_fn()[k]`` over ``params`` for ``n_steps`` L-BFGS steps.
@@ -76,7 +76,8 @@ def run_lbfgs(
     ``tolerance_change`` (relative), flagged ``converged``.
 
     A schedule (stage 3's horizon) plugs in through the hooks: ``before_step(step)`` runs before
-    each step (the objective may change between steps: one optimiser, as the official code), and
+    each step (the objective may change between steps: one optimiser, as the official code; if it
+    returns True it has changed the parameters in place, and the L-BFGS memory is reset), and
     ``after_step(step, unweighted terms and "total")`` after each good step; when it is given it
     replaces the tolerance test, and returning True stops the loop (flagged ``converged``).
     """
@@ -88,12 +89,16 @@ def run_lbfgs(
     )
     last_terms: dict[str, Tensor] = {}
 
+    bad = {"seen": False}
+
     def closure():
         opt.zero_grad(set_to_none=True)
         terms = terms_fn()
         total = weighted_total(terms, weights)
         if torch.isfinite(total):
             total.backward()
+        else:
+            bad["seen"] = True
         run.evaluations += 1
         last_terms.clear()
         last_terms.update({k: v.detach() for k, v in terms.items()})
@@ -109,9 +114,17 @@ def run_lbfgs(
     prev = float(init_total)
     saved = [p.detach().clone() for p in params]
     for step in progress(range(n_steps), desc=desc, total=n_steps, unit="step"):
-        if before_step is not None:
-            before_step(step)
-        opt.step(closure)
+        if before_step is not None and before_step(step):
+            opt.state.clear()
+            saved = [p.detach().clone() for p in params]
+        bad["seen"] = False
+        try:
+            opt.step(closure)
+        except (IndexError, RuntimeError):
+            # torch's strong-Wolfe line search can fail on non-finite trial points: a divergence
+            if not bad["seen"]:
+                raise
+            last_terms["total"] = torch.tensor(float("nan"))
         loss = float(last_terms.get("total", float("nan")))
         if not math.isfinite(loss) or not _finite(params):
             with torch.no_grad():

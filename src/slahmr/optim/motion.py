@@ -164,6 +164,7 @@ class MotionVars:
     seg_trans_vel: Tensor | None = None  # (B,K-1,3)
     seg_root_orient_vel: Tensor | None = None  # (B,K-1,3)
     seg_joints_vel: Tensor | None = None  # (B,K-1,22,3)
+    seg_joints: Tensor | None = None  # (B,K-1,22,3) the state's (regressed) joints
 
     def names(self) -> list[str]:
         return [f.name for f in fields(self) if getattr(self, f.name) is not None]
@@ -293,16 +294,48 @@ class MotionScene:
 
     # -------------------------------------------------------------- one evaluation
     def segment_starts(self, v: MotionVars, K: int) -> tuple[MotionState, Tensor]:
-        """The start states of segments 1..K-1 (prior frame; joints from the body model) and their poses."""
+        """The start states of segments 1..K-1 (prior frame) and their poses (axis-angle).
+
+        A start is a full HuMoR state, like the rollout's own states: its joints are a variable
+        too (the joint-consistency term ties them to the body model, as at every frame)."""
         sl = slice(0, K - 1)
         pose = self.pose_prior.decode(v.seg_pose_z[:, sl])
-        root = v.seg_root_orient[:, sl]
-        joints = self.body.joints(root, pose, v.seg_trans[:, sl], v.shape[:, None])
         st = MotionState(
-            v.seg_trans[:, sl], v.seg_trans_vel[:, sl], rotvec_to_rotmat(root), v.seg_root_orient_vel[:, sl],
-            rotvec_to_rotmat(pose), joints, v.seg_joints_vel[:, sl],
+            v.seg_trans[:, sl], v.seg_trans_vel[:, sl], rotvec_to_rotmat(v.seg_root_orient[:, sl]), v.seg_root_orient_vel[:, sl],
+            rotvec_to_rotmat(pose), v.seg_joints[:, sl], v.seg_joints_vel[:, sl],
         )
         return st, pose
+
+    def activate_segments(self, v: MotionVars, H_old: int, H_new: int) -> bool:
+        """Start the segments that the horizon reaches now where the previous segment's rollout ends.
+
+        Segment ``k`` starts at frame ``kL``; when the horizon grows past it (``H_old <= kL < H_new``)
+        its start variables are set, in place and in order of ``k``, to segment ``k - 1``'s
+        prediction of that frame, so the trajectory at the new frames is exactly the official
+        rollout continued (every segment uses the track's HuMoR trans-to-joint offset) and the
+        continuity term is zero there.
+        Returns True if any variable changed.
+        """
+        L = self.segment_frames
+        ks = [k for k in range(1, self.K) if H_old <= k * L < H_new]
+        if not ks:
+            return False
+        with torch.no_grad():
+            x0, *_ = self.first_state(v)
+            for k in ks:
+                prev = x0 if k == 1 else self.segment_starts(v, k)[0].index(slice(None), k - 2)
+                z = v.latents[:, (k - 1) * L : k * L]
+                t2j = -x0.joints[:, 0, :2]  # the track's rollout offset (x0 is canonical)
+                end = self.motion.roll_out(prev, z, canonicalize_input=True, trans2joint=t2j).states.index(slice(None), -1)
+                pose = rotmat_to_rotvec(end.pose_body)
+                v.seg_trans[:, k - 1] = end.trans
+                v.seg_root_orient[:, k - 1] = rotmat_to_rotvec(end.root_orient)
+                v.seg_pose_z[:, k - 1] = self.pose_prior.encode(pose)
+                v.seg_trans_vel[:, k - 1] = end.trans_vel
+                v.seg_root_orient_vel[:, k - 1] = end.root_orient_vel
+                v.seg_joints_vel[:, k - 1] = end.joints_vel
+                v.seg_joints[:, k - 1] = end.joints
+        return True
 
     def _roll(self, v: MotionVars, x0: MotionState, pose0: Tensor, H: int):
         """States (B,H) in the prior frame, axis-angle poses (B,H,21,3), contact logits of frames
@@ -321,7 +354,8 @@ class MotionScene:
         if z.shape[1] < K * L:  # the last segment runs past the last transition: padded, masked out
             z = torch.cat([z, z.new_zeros(B, K * L - z.shape[1], Lz)], 1)
         flat = starts.map(lambda x, e: x.reshape(B * K, *x.shape[2:]))
-        r = self.motion.roll_out(flat, z.reshape(B * K, L, Lz), canonicalize_input=True)
+        t2j = (-x0.joints[:, 0, :2])[:, None].expand(B, K, 2).reshape(B * K, 2)  # one offset per track, as one rollout
+        r = self.motion.roll_out(flat, z.reshape(B * K, L, Lz), canonicalize_input=True, trans2joint=t2j)
         outs = r.states.map(lambda x, e: x.reshape(B, K, L, *x.shape[2:]))
         # frame kL: start k; frames kL+1 .. kL+L-1: segment k's own outputs
         own = outs.map(lambda x, e: x[:, :, : L - 1])
@@ -414,7 +448,9 @@ class MotionScene:
         Each track's segment is taken relative to its first frame (padded by repeating the last),
         expressed in its prior frame (from ``floors``), given finite-difference velocities at
         :attr:`fps`, and passed through HuMoR's encoder: the latents are the posterior means of
-        its transitions, the velocities those of its first frame.
+        its transitions, the velocities those of its first frame. Segment starts (segmented
+        formulation) take the trajectory's state at their frame; :meth:`activate_segments`
+        replaces them by the rollout when the horizon reaches them.
 
         Args:
             trans, root_orient (BxTx3), pose_z (BxTxD), pose_body (BxTx21x3), shape (BxSh),
@@ -442,6 +478,7 @@ class MotionScene:
                 "seg_trans_vel": at.trans_vel.clone(),
                 "seg_root_orient_vel": at.root_orient_vel.clone(),
                 "seg_joints_vel": at.joints_vel.clone(),
+                "seg_joints": at.joints.clone(),
             }
         return MotionVars(
             trans=tr[:, 0].clone(),

@@ -158,9 +158,13 @@ def optimise(
     w_pose = float(weights.get("pose_prior", 0.0))
     horizon = {"H": sched.horizon(0)}
     horizons = [horizon["H"]]
+    scene.activate_segments(v, 0, horizon["H"])
 
-    def before(step: int) -> None:
-        horizon["H"] = sched.horizon(step)
+    def before(step: int) -> bool:
+        H = sched.horizon(step)
+        changed = scene.activate_segments(v, horizon["H"], H) if H > horizon["H"] else False
+        horizon["H"] = H
+        return changed
 
     def after(step: int, terms: Mapping[str, float]) -> bool:
         horizons.append(horizon["H"])
@@ -239,6 +243,7 @@ def fit_stage3(
         v, run, horizons, slog = optimise(scene, v0, weights, cfg, lb, opt_scale)
         if run.diverged:
             flags.append(f"diverged at step {run.diverged_step}; kept the last good step")
+        scene.activate_segments(v, horizons[-1] if horizons else 0, scene.S + 1)  # segments never reached
         with torch.no_grad():
             p = scene.predict(v, scene.S)
             j3 = float(scene.terms(v, p, cfg["contact_height_threshold"])["joints2d"])

@@ -187,7 +187,7 @@ class HumorModel(nn.Module):
         return apply_delta(x_prev, self.decoder(torch.cat([x_prev, z], -1), skip=z))
 
     # ------------------------------------------------------------------ sequences
-    def roll_out(self, x0: MotionState, z: Tensor, canonicalize_input: bool = False) -> Rollout:
+    def roll_out(self, x0: MotionState, z: Tensor, canonicalize_input: bool = False, trans2joint: Tensor | None = None) -> Rollout:
         """Deterministic autoregressive rollout from a first state with given latents.
 
         At every step the current state is re-expressed in its own aligned frame before it is fed
@@ -200,6 +200,9 @@ class HumorModel(nn.Module):
                 in its frame. With ``True`` it may be in any z-up frame; it is canonicalised first
                 and the outputs are returned in the input frame.
             z (B, S, L): the latent of each transition.
+            trans2joint (B, 2): HuMoR's offset ``(trans - root joint)_xy``, fixed for the whole
+                rollout; default: that of the (canonicalised) first state. A rollout that continues
+                another one (stage 3's segments) passes the first one's to reproduce it exactly.
         Returns:
             :class:`Rollout` with S steps (the first state itself is not repeated).
         """
@@ -209,7 +212,8 @@ class HumorModel(nn.Module):
         exact = self.exact_heading
         r0 = _ROOT  # packed index of root_orient[0, 0]; [1, 0] is r0 + 3
         if canonicalize_input:
-            x = canonicalize(x0, exact=exact)[0]
+            t2j3 = None if trans2joint is None else torch.cat([trans2joint, torch.zeros_like(trans2joint[:, :1])], -1)
+            x = canonicalize(x0, trans2joint=t2j3, exact=exact)[0]
             beta0 = aligned_heading(-x0.root_orient[:, 0, 0], -x0.root_orient[:, 1, 0], exact)
             w0 = x0.trans[:, :2]  # the input frame's origin seen from the canonical one
         else:
@@ -217,7 +221,7 @@ class HumorModel(nn.Module):
             beta0 = z.new_zeros(B)
             w0 = z.new_zeros(B, 2)
         # HuMoR: trans2joint = -(root joint xy) of the canonical first state, fixed for the rollout
-        t2j = -x.joints[:, 0, :2]
+        t2j = -x.joints[:, 0, :2] if trans2joint is None else trans2joint
         off_j = packed_offset(torch.zeros_like(t2j), t2j)
         xp = pack_state(x)
         inputs, ys, logits, phis = [], [], [], []

@@ -47,6 +47,7 @@ class Problem:
     root_orient: Tensor  # (B,T,3) true, first-camera world
     trans: Tensor  # (B,T,3)
     pose_body: Tensor  # (B,T,21,3)
+    shape: Tensor | None = None  # (B,S) true shapes
     clips: list[str] = field(default_factory=list)  # the mocap clip (and first frame) of each person
 
 
@@ -292,4 +293,4 @@ def make_problem(
     # trans in the first-camera world: pelvis' = R0 (J0s + trans) + t0 = J0s + trans'
     J0s = body64.rest_joints(shape)[:, 0]
     trans_c0 = to_cam0(trans + J0s[:, None]) - J0s[:, None]
-    return Problem(chunk, f(J_c0), vis >= 0, true_alpha, f(root_c0), f(trans_c0), f(pose), names)
+    return Problem(chunk, f(J_c0), vis >= 0, true_alpha, f(root_c0), f(trans_c0), f(pose), f(shape), names)

@@ -391,7 +391,18 @@ $defs:
               max_iter: {type: [integer, "null"], minimum: 1, default: 5}
               segment_frames: {type: integer, minimum: 0, default: 10}
               schedule:
-                $ref: "#/$defs/horizon_schedule"
+                type: object
+                default: {}
+                additionalProperties: false
+                description: the fast mode's coarser horizon schedule (same meaning as `schedule`)
+                properties:
+                  chunk_size: {type: integer, minimum: 1, default: 25}
+                  init_steps: {type: integer, minimum: 0, default: 5}
+                  chunk_steps: {type: integer, minimum: 1, default: 5}
+                  max_chunk_steps: {type: integer, minimum: 1, default: 5}
+                  min_chunk_steps: {type: integer, minimum: 0, default: 2}
+                  small_change: {type: number, default: 20.0}
+                  neg_change: {type: number, default: 100.0}
   tracks:
     type: object
     default: {}

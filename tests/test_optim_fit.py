@@ -50,3 +50,65 @@ def test_no_usable_track_is_a_clear_error(tmp_path):
     with pytest.raises(InputError, match="no track has more than 20 detected frames"):
         run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=PARAMS, models=(body, IdentityPosePrior()))
     assert not (tmp_path / "stage1.h5").exists()
+
+
+def test_fit_stage3_writes_a_valid_artifact(tmp_path):
+    from stage3_models import tiny_init_gmm, tiny_motion
+
+    n = torch.get_num_threads()
+    chunk, truth, body = make_problem(B=2, T=24, sfm_scale=2.0)
+    paths = _write_inputs(tmp_path, chunk)
+    prior = IdentityPosePrior(sigma=10.0)
+    params = {**PARAMS, "threads": 1, "stage3": {"max_steps": 3, "max_iter": 3, "fallback": {"data_ratio": 1e6}}}
+    try:
+        run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=params, models=(body, prior))
+        run_fit(2, *paths.values(), tmp_path / "stage2.h5", init=tmp_path / "stage1.h5", params=params, models=(body, prior))
+        with pytest.raises(InputError, match="needs --init stage2.h5"):
+            run_fit(3, *paths.values(), tmp_path / "stage3.h5", params=params, models=(body, prior, tiny_motion(), tiny_init_gmm()))
+        s3 = run_fit(3, *paths.values(), tmp_path / "stage3.h5", init=tmp_path / "stage2.h5", params=params,
+                     models=(body, prior, tiny_motion(), tiny_init_gmm()))
+    finally:
+        torch.set_num_threads(n)
+    s2 = artifacts.read(tmp_path / "stage2.h5", "stage2")
+    assert s3.attrs["stage"] == 3 and s3.dims["B"] == 2 and s3.dims["T"] == 24 and not s3.attrs["fallback"]
+    assert s3.attrs["fallbacks"] == 0 and s3.attrs["mode"] == "full" and s3.attrs["steps"] == 3
+    for k in ("trans", "root_orient", "pose_body", "joints", "shape", "cam_R", "intrins"):  # the stage-2 layout
+        assert s3[k].shape == s2[k].shape
+    assert s3["contacts"].shape == (2, 24, 22) and s3["track_mask"].all()
+    assert s3["floor_planes"].shape == (1, 3) and s3["floor_index"].tolist() == [0, 0]
+    assert len(s3["horizon"]) == len(s3["losses/total"]) == 4
+    np.testing.assert_allclose(s3["cam_t"], chunk.cam_t.numpy() * float(s3["alpha"]), rtol=1e-5)
+    assert s3.provenance["inputs"]["init"] == s2.content_digest
+
+
+def test_cli_fit_stage3_loads_the_configured_priors(tmp_path, capsys):
+    """`slahmr fit --stage 3` with prior files given by path (anny body, tiny random priors)."""
+    import json
+
+    from slahmr.cli import main
+    from slahmr.priors.gmm import save_gmm
+    from slahmr.priors.humor import save_humor
+    from slahmr.priors.pose import fit_pose_gmm
+    from stage3_models import tiny_init_gmm, tiny_motion
+
+    chunk, _, _ = make_problem(B=1, T=22, sfm_scale=2.0)
+    paths = _write_inputs(tmp_path, chunk)
+    meta = {"skeleton": "anny", "body_backends": ["anny"], "fps": 30}
+    save_humor(tmp_path / "motion.pt", tiny_motion(width=64).float(), meta)
+    save_gmm(tmp_path / "init.npz", tiny_init_gmm(), meta)
+    poses = 0.2 * np.random.default_rng(0).normal(size=(300, 21, 3))
+    fit_pose_gmm(poses, n_components=2, seed=0).save(tmp_path / "pose.npz", meta)
+    priors = json.dumps({"motion": str(tmp_path / "motion.pt"), "init_gmm": str(tmp_path / "init.npz"), "pose": str(tmp_path / "pose.npz")})
+    params = json.dumps({"stage1": {"steps": 2}, "stage2": {"steps": 2}, "stage3": {"max_steps": 2, "max_iter": 2}})
+    common = [f"--{k}={v}" for k, v in paths.items()] + ["--priors", priors, "--params", params]
+    n = torch.get_num_threads()
+    try:
+        assert main(["fit", "--stage", "1", "--out", str(tmp_path / "stage1.h5"), *common]) == 0
+        assert main(["fit", "--stage", "2", "--out", str(tmp_path / "stage2.h5"), "--init", str(tmp_path / "stage1.h5"), *common]) == 0
+        assert main(["fit", "--stage", "3", "--out", str(tmp_path / "stage3.h5"), "--init", str(tmp_path / "stage2.h5"), *common]) == 0
+    finally:
+        torch.set_num_threads(n)
+    out = capsys.readouterr().out
+    assert "stage 3, 1 tracks x 22 frames" in out and "floor(s)" in out
+    s3 = artifacts.read(tmp_path / "stage3.h5", "stage3")
+    assert s3.attrs["body_backend"] == "anny" and "motion.pt" in s3.attrs["motion_prior"] and "width 64" in s3.attrs["motion_prior"]

@@ -66,12 +66,20 @@ def run_lbfgs(
     history_size: int = 100,
     tolerance_change: float = 1e-9,
     desc: str = "fit",
+    before_step: Callable[[int], bool | None] | None = None,
+    after_step: Callable[[int, Mapping[str, float]], bool] | None = None,
 ) -> RunLog:
     """Minimise ``sum_k w_k terms_fn()[k]`` over ``params`` for ``n_steps`` L-BFGS steps.
 
     ``terms_fn`` returns the unweighted terms (scalars). The log records the weighted terms and the
     total after every step. Stops early when a step changes the loss by less than
     ``tolerance_change`` (relative), flagged ``converged``.
+
+    A schedule (stage 3's horizon) plugs in through the hooks: ``before_step(step)`` runs before
+    each step (the objective may change between steps: one optimiser, as the official code; if it
+    returns True it has changed the parameters in place, and the L-BFGS memory is reset), and
+    ``after_step(step, unweighted terms and "total")`` after each good step; when it is given it
+    replaces the tolerance test, and returning True stops the loop (flagged ``converged``).
     """
     run = RunLog()
     t0 = time.perf_counter()
@@ -81,12 +89,16 @@ def run_lbfgs(
     )
     last_terms: dict[str, Tensor] = {}
 
+    bad = {"seen": False}
+
     def closure():
         opt.zero_grad(set_to_none=True)
         terms = terms_fn()
         total = weighted_total(terms, weights)
         if torch.isfinite(total):
             total.backward()
+        else:
+            bad["seen"] = True
         run.evaluations += 1
         last_terms.clear()
         last_terms.update({k: v.detach() for k, v in terms.items()})
@@ -102,19 +114,33 @@ def run_lbfgs(
     prev = float(init_total)
     saved = [p.detach().clone() for p in params]
     for step in progress(range(n_steps), desc=desc, total=n_steps, unit="step"):
-        opt.step(closure)
+        if before_step is not None and before_step(step):
+            opt.state.clear()
+            saved = [p.detach().clone() for p in params]
+        bad["seen"] = False
+        try:
+            opt.step(closure)
+        except (IndexError, RuntimeError):
+            # torch's strong-Wolfe line search can fail on non-finite trial points: a divergence
+            if not bad["seen"]:
+                raise
+            last_terms["total"] = torch.tensor(float("nan"))
         loss = float(last_terms.get("total", float("nan")))
         if not math.isfinite(loss) or not _finite(params):
             with torch.no_grad():
                 for p, s in zip(params, saved):
                     p.copy_(s)
             run.diverged, run.diverged_step = True, step
-            log.warning("%s: non-finite loss or parameters at step %d; restored step %d and stopped", desc, step, step - 1)
+            log.warning("%s: non-finite loss or parameters at step %d; restored the last good step and stopped", desc, step)
             break
         run.steps = step + 1
         run.record({**{k: weights.get(k, 0.0) * float(v) for k, v in last_terms.items() if k != "total"}, "total": loss})
         saved = [p.detach().clone() for p in params]
-        if abs(prev - loss) <= tolerance_change * max(1.0, abs(prev)):
+        if after_step is not None:
+            if after_step(step, {**{k: float(v) for k, v in last_terms.items() if k != "total"}, "total": loss}):
+                run.converged = True
+                break
+        elif abs(prev - loss) <= tolerance_change * max(1.0, abs(prev)):
             run.converged = True
             break
         prev = loss

@@ -27,8 +27,8 @@ from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
 
 PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
 PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
-FIT_STAGES = (1, 2)  # the stages the default run fits (stage 3 joins when its rule exists)
-EXPORT_PHASES = ("init", "stage1", "stage2")
+FIT_STAGES = (1, 2, 3)  # the stages the default run fits
+EXPORT_PHASES = ("init", "stage1", "stage2", "stage3")
 
 
 class Plan:

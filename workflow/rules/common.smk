@@ -85,6 +85,10 @@ def stage2_inputs(wildcards):
     return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 2)
 
 
+def stage3_inputs(wildcards):
+    return PLAN.stage_inputs(wildcards.dataset, wildcards.seq, wildcards.chunk, 3)
+
+
 def fit_params(wildcards):
     return PLAN.params_json("fit", wildcards.dataset)
 

@@ -38,8 +38,9 @@ def test_plan_fills_camera_source_placeholders(tmp_path):
 def test_dry_run_plans_one_cameras_job_per_chunk(tmp_path):
     cfg = tmp_path / "config.yaml"
     cfg.write_text(yaml.safe_dump(_cfg(tmp_path)))
+    target = str(tmp_path / "work" / "clips" / "walk" / "all" / "cameras.h5")  # no tracker output: not a default target
     r = subprocess.run(
-        [sys.executable, "-m", "snakemake", "-n", "--cores", "2", "--configfile", str(cfg), "-p"],
+        [sys.executable, "-m", "snakemake", target, "-n", "--cores", "2", "-p", "--configfile", str(cfg)],
         cwd=REPO,
         capture_output=True,
         text=True,

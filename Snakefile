@@ -25,6 +25,7 @@ wildcard_constraints:
     chunk=r"all|[0-9]+-[0-9]+|shot-[0-9]+",
 
 
+include: "workflow/rules/synth.smk"
 include: "workflow/rules/frames.smk"
 include: "workflow/rules/tracks.smk"
 include: "workflow/rules/keypoints.smk"

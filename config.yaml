@@ -2,4 +2,11 @@
 work_dir: work
 results_dir: results
 seed: 0
-datasets: []
+datasets:
+  # The built-in demo: three synthetic sequences (one person / egocentric walk; two people crossing /
+  # handheld camera following one; four people / camera held still), generated on the first run by
+  # the synth_demo rule into work/synth/demo/ (docs/synth.md), then processed like real data.
+  - name: demo
+    type: synth
+    root: work/synth/demo
+    options: {preset: demo}

@@ -18,6 +18,7 @@ from . import SlahmrError, __version__
 
 # command -> (module, one-line help). Keep in pipeline order.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "synth": ("slahmr.synth.cli", "synthetic sequences (people, moving camera, simulated tracker/detector, ground truth); preview a frame"),
     "frames": ("slahmr.frames", "extract frames from a video or an image folder -> frames.h5"),
     "fit": ("slahmr.optim.fit", "optimise one chunk: stage 1 (root fit) or stage 2 (smooth fit) -> stage<N>.h5"),
     "evaluate": ("slahmr.evaluation.run", "metrics of every phase of one chunk against its ground truth -> evaluate.h5"),

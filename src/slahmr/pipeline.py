@@ -18,6 +18,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import ConfigError, InputError
 from ._util import canonical_json
 from .config import dataset_step_params, step_params, validate_config
@@ -127,6 +129,22 @@ class Plan:
         """Files the ground truth is read from (inputs of the evaluate rule)."""
         return [str(p) for p in self.adapter(dataset).ground_truth_files(self.sequence(dataset, seq))]
 
+    # ---- generated datasets (type synth) ----------------------------------------------------
+
+    def generated_datasets(self) -> dict[str, str]:
+        """Datasets whose sequence folders a workflow rule generates (``synth``): name -> root."""
+        return {n: str(a.root) for n, a in self.adapters.items() if getattr(a, "generates", False)}
+
+    def generator_spec_json(self, dataset: str, seq: str) -> str:
+        """Canonical JSON of a generated sequence's spec (a param of its rule: a change regenerates it)."""
+        a = self.adapter(dataset)
+        return canonical_json(a.sequence_spec(a.sequence(seq)).to_dict())
+
+    def generated_outputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """The files and folders the generator writes for one sequence."""
+        a = self.adapter(dataset)
+        return {k: str(v) for k, v in a.outputs(a.sequence(seq)).items()}
+
     def dataset_spec_json(self, dataset: str) -> str:
         """The dataset's validated config entry (what ``slahmr evaluate`` rebuilds the adapter from)."""
         return canonical_json(self.adapter(dataset).spec)
@@ -202,6 +220,10 @@ class Plan:
                 p["chunks"] = self.chunks(dataset, seq) or ["all"]
         elif step == "cameras":
             p["source"] = self.camera_source(dataset, seq, chunk or "all", p)
+            known = self.intrinsics(dataset, seq) if p["intrins"] is None else None
+            k = None if known is None else np.asarray(known.values, float).reshape(-1, 4)
+            if k is not None and np.allclose(k, k[0]):  # constant known intrinsics fix SfM's camera
+                p["intrins"], p["intrins_units"] = [float(v) for v in k[0]], "source"
         elif step == "keypoints" and p["source"] == "auto":
             src = self.keypoints_source(dataset, seq)
             if p["path"] is None and src is not None:

@@ -1,4 +1,7 @@
 # Shared set-up: config validation, the plan, wildcard constraints and input functions.
+import os
+import re
+
 from snakemake.utils import validate
 
 from slahmr.pipeline import FIT_STAGES, Plan
@@ -11,6 +14,17 @@ WORK = str(PLAN.work_dir)
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"
 ENV = "../../envs/slahmr.yaml"
+
+
+def synth_rule_name(dataset):
+    """The generator's name for one synth dataset: synth_<dataset>, other characters as _."""
+    name = re.sub(r"\W", "_", dataset)
+    return f"synth_{name}"
+
+
+def synth_spec(dataset):
+    """Params function: the sequence spec JSON of one generated sequence."""
+    return lambda wildcards: PLAN.generator_spec_json(dataset, wildcards.seq)
 
 
 def final_targets():

@@ -24,12 +24,15 @@ Frames: anny is z-up, faces -y, left = +x. The SMPL model frame (y-up, faces +z,
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
+from pathlib import Path
 
 import torch
 from torch import Tensor
 
+from .._util import file_lock
 from ..geometry import rotation_between
 from .base import BodyModel, BodyOutput, keypoint_layout, local_rotmats
 from .kinematics import forward_kinematics
@@ -244,11 +247,16 @@ class AnnyBody(BodyModel):
         super().__init__()
         t0 = time.perf_counter()
         import anny
+        from anny.paths import get_anny_cache_path
 
-        model = anny.Anny(
-            rig="anny", topology="anny", phenotypes="default", local_changes="none", facial_actions="none",
-            skinning_method="lbs", extrapolate_phenotypes=extrapolate_phenotypes,
-        ).to(torch.float64)
+        cache = get_anny_cache_path()
+        # the first load on a machine builds anny's cache (~1 min) and writes it non-atomically: one
+        # process at a time, so parallel jobs (e.g. the demo's first Snakemake jobs) wait and then read it
+        with file_lock(Path(cache) / "slahmr-build.lock") if cache is not None else contextlib.nullcontext():
+            model = anny.Anny(
+                rig="anny", topology="anny", phenotypes="default", local_changes="none", facial_actions="none",
+                skinning_method="lbs", extrapolate_phenotypes=extrapolate_phenotypes,
+            ).to(torch.float64)
         if tuple(model.phenotype_labels) != PHENOTYPES:
             raise RuntimeError(f"anny's phenotypes are {model.phenotype_labels}, expected {PHENOTYPES}")
         labels, parents = list(model.bone_labels), [int(p) for p in model.bone_parents]

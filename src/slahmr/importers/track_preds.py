@@ -103,6 +103,8 @@ def list_track_files(root: Path, log_: ImportLog) -> dict[str, dict[str, dict[st
         raise InputError(f"{root}: track_preds folder not found")
     out: dict[str, dict[str, dict[str, Path]]] = {}
     for d in sorted(root.iterdir(), key=lambda p: natural_key(p.name)):
+        if d.name.startswith("."):
+            continue  # hidden files (e.g. Snakemake's .snakemake_timestamp in a directory output)
         if not d.is_dir():
             log_.warn("files beside the track folders ignored", str(d))
             continue

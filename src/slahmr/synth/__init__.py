@@ -1,27 +1,32 @@
-"""Synthetic data: a static textured scene, a CPU renderer, camera trajectories, fitting problems.
+"""Synthetic data: a textured scene, a CPU renderer, camera trajectories, people, the demo dataset.
 
 * :mod:`slahmr.synth.scene`: textured rectangles (floor, walls, boxes) in a z-up world (metres,
   floor at z = 0) and a z-buffered per-pixel ray-plane renderer returning colour and depth;
 * :mod:`slahmr.synth.trajectories`: camera trajectory generators (walk, pan, orbit, ...) and the
-  replay of recorded TUM RGB-D trajectories, world-to-camera in OpenCV axes.
-
+  replay of recorded TUM RGB-D trajectories, world-to-camera in OpenCV axes;
+* :mod:`slahmr.synth.people`: retargeted mocap clips re-shaped, placed on the floor and animated;
+* :mod:`slahmr.synth.render_people`: people drawn as opaque meshes, z-tested against the scene;
+* :mod:`slahmr.synth.upstream`: the simulated PHALP-style tracker and COCO-17 keypoint detector;
+* :mod:`slahmr.synth.spec` / :mod:`slahmr.synth.demo`: sequence specs, the built-in demo and the
+  generator writing the ``generic`` dataset layout (``slahmr synth``);
 * :mod:`slahmr.synth.problem`: array-level fitting problems with a known answer (benchmarks, tests).
 
-See ``docs/synth.md``.
+See ``docs/synth.md``. The names below are imported on first use (the workflow reads
+:mod:`slahmr.synth.spec` without loading torch or OpenCV).
 """
 
-from .scene import Quad, Scene, Texture, box_quads, make_scene, render
-from .trajectories import TRAJECTORIES, load_tum, make_trajectory, tum_trajectory
+import importlib
 
-__all__ = [
-    "TRAJECTORIES",
-    "Quad",
-    "Scene",
-    "Texture",
-    "box_quads",
-    "load_tum",
-    "make_scene",
-    "make_trajectory",
-    "render",
-    "tum_trajectory",
-]
+_LAZY = {
+    "Quad": "scene", "Scene": "scene", "Texture": "scene", "box_quads": "scene", "make_scene": "scene", "render": "scene",
+    "TRAJECTORIES": "trajectories", "load_tum": "trajectories", "make_trajectory": "trajectories",
+    "tum_trajectory": "trajectories", "SequenceSpec": "spec", "DEMO": "spec", "generate": "demo",
+}  # fmt: skip
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

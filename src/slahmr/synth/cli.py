@@ -1,0 +1,101 @@
+"""``slahmr synth generate|demo|preview``: synthetic sequences from the command line (docs/synth.md)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from .. import ConfigError
+from ..config import parse_params_arg
+
+log = logging.getLogger(__name__)
+
+# command-line options -> SequenceSpec fields
+OPTIONS = {
+    "frames": int, "people": int, "camera": str, "layout": str, "width": int, "height": int, "fps": float,
+    "hfov_deg": float, "seed": int, "scene_seed": int, "texture": str, "noise": float, "image_noise": float,
+    "jpeg_quality": int, "shape_std": float,
+}  # fmt: skip
+
+
+def add_arguments(p) -> None:
+    sub = p.add_subparsers(dest="action", required=True, metavar="{generate,demo,preview}")
+    g = sub.add_parser("generate", help="render one sequence into a generic-layout folder (frames, track_preds, gt.npz, ...)")
+    g.add_argument("out", help="the sequence folder to write (its name is the sequence name unless --name)")
+    g.add_argument("--spec", help="the sequence as JSON or @file (keys of docs/synth.md); options below override it")
+    g.add_argument("--preset", help="start from a preset sequence: <preset>/<name>, e.g. demo/cross2")
+    g.add_argument("--name", help="sequence name (default: the folder name)")
+    for k, typ in OPTIONS.items():
+        g.add_argument(f"--{k.replace('_', '-')}", dest=k, type=typ, help=f"SequenceSpec.{k}")
+    g.add_argument("--camera-options", help="keyword arguments of the camera trajectory as JSON, e.g. '{\"path\": \"groundtruth.txt\"}' for tum")
+    g.add_argument("--clips", help="comma-separated clip per person (see docs/synth.md); default drawn at random")
+    g.add_argument("--overwrite", action="store_true", help="replace an existing non-empty folder")
+    d = sub.add_parser("demo", help="render every sequence of a preset (default: the built-in demo) under ROOT/<name>/")
+    d.add_argument("root", help="dataset folder")
+    d.add_argument("--preset", default="demo", help="preset name (default demo)")
+    d.add_argument("--overrides", help="SequenceSpec fields applied to every sequence, JSON or @file (e.g. '{\"frames\": 30}')")
+    d.add_argument("--overwrite", action="store_true")
+    v = sub.add_parser("preview", help="PNG of one frame with the ground-truth keypoints and boxes and the detections drawn over it")
+    v.add_argument("seq_dir", help="a generic-layout sequence folder (e.g. work/synth/demo/walk1)")
+    v.add_argument("frame", type=int, help="frame index, 0-based (negative counts from the end)")
+    v.add_argument("out", help="output picture (.png or .jpg)")
+
+
+def run(args) -> int:
+    return {"generate": _run_generate, "demo": _run_demo, "preview": _run_preview}[args.action](args)
+
+
+def _preset_spec(text: str):
+    from .spec import PRESETS
+
+    preset, _, name = text.partition("/")
+    specs = {s.name: s for s in PRESETS.get(preset, ())}
+    if preset not in PRESETS or name not in specs:
+        raise ConfigError(f"--preset {text!r}: expected <preset>/<name> with preset in {sorted(PRESETS)} and a name of it")
+    return specs[name]
+
+
+def spec_from_args(args):
+    """The SequenceSpec of ``slahmr synth generate``'s arguments."""
+    from .spec import SequenceSpec
+
+    base = _preset_spec(args.preset).to_dict() if args.preset else {}
+    base.update(parse_params_arg(args.spec))
+    for k in OPTIONS:
+        if getattr(args, k) is not None:
+            base[k] = getattr(args, k)
+    if args.camera_options:
+        base["camera_options"] = parse_params_arg(args.camera_options)
+    if args.clips:
+        base["clips"] = [c.strip() for c in args.clips.split(",") if c.strip()]
+    base["name"] = args.name or base.get("name") or Path(args.out).name
+    return SequenceSpec.from_dict(base, where="slahmr synth generate")
+
+
+def _run_generate(args) -> int:
+    from .demo import generate
+
+    summary = generate(spec_from_args(args), args.out, overwrite=args.overwrite)
+    print(json.dumps(summary, sort_keys=True))
+    return 0
+
+
+def _run_demo(args) -> int:
+    from .demo import generate
+    from .spec import PRESETS, SequenceSpec
+
+    if args.preset not in PRESETS:
+        raise ConfigError(f"--preset {args.preset!r}: known presets {sorted(PRESETS)}")
+    over = parse_params_arg(args.overrides)
+    for s in PRESETS[args.preset]:
+        spec = SequenceSpec.from_dict({**s.to_dict(), **over}, where=f"preset {args.preset}/{s.name}")
+        print(json.dumps(generate(spec, Path(args.root) / spec.name, overwrite=args.overwrite), sort_keys=True), flush=True)
+    return 0
+
+
+def _run_preview(args) -> int:
+    from .preview import preview
+
+    print(f"wrote {preview(args.seq_dir, args.frame, args.out)}")
+    return 0

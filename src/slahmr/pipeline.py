@@ -129,6 +129,22 @@ class Plan:
         """Files the ground truth is read from (inputs of the evaluate rule)."""
         return [str(p) for p in self.adapter(dataset).ground_truth_files(self.sequence(dataset, seq))]
 
+    # ---- generated datasets (type synth) ----------------------------------------------------
+
+    def generated_datasets(self) -> dict[str, str]:
+        """Datasets whose sequence folders a workflow rule generates (``synth``): name -> root."""
+        return {n: str(a.root) for n, a in self.adapters.items() if getattr(a, "generates", False)}
+
+    def generator_spec_json(self, dataset: str, seq: str) -> str:
+        """Canonical JSON of a generated sequence's spec (a param of its rule: a change regenerates it)."""
+        a = self.adapter(dataset)
+        return canonical_json(a.sequence_spec(a.sequence(seq)).to_dict())
+
+    def generated_outputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """The files and folders the generator writes for one sequence."""
+        a = self.adapter(dataset)
+        return {k: str(v) for k, v in a.outputs(a.sequence(seq)).items()}
+
     def dataset_spec_json(self, dataset: str) -> str:
         """The dataset's validated config entry (what ``slahmr evaluate`` rebuilds the adapter from)."""
         return canonical_json(self.adapter(dataset).spec)

@@ -29,6 +29,7 @@ include: "workflow/rules/frames.smk"
 include: "workflow/rules/tracks.smk"
 include: "workflow/rules/keypoints.smk"
 include: "workflow/rules/mocap.smk"
+include: "workflow/rules/train_prior.smk"
 
 
 rule all:

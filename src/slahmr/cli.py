@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "keypoints": ("slahmr.keypoints", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),
     "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
     "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),
+    "train-prior": ("slahmr.priors.train", "train the open motion prior, init-state GMM and pose GMM on clip stores"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
 }

@@ -55,3 +55,18 @@ def mocap_params(wildcards):
 
 def mocap_body(wildcards):
     return PLAN.section_json("body")
+
+
+# ---- the open priors (offline: `snakemake train_prior`) ----
+PRIORS_DIR = f"{WORK}/priors"
+
+
+def train_prior_stores(wildcards):
+    """The clip stores of `mocap_all`; the target needs `mocap.sources` in the config."""
+    if not MOCAP_SOURCES:
+        raise ValueError("train_prior trains on the clip stores of mocap.sources; the config has none (docs/priors.md)")
+    return [f"{MOCAP_DIR}/{name}.h5" for name in sorted(MOCAP_SOURCES)]
+
+
+def train_prior_params(wildcards):
+    return PLAN.global_params_json("train_prior")

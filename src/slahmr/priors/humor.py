@@ -207,7 +207,6 @@ class HumorModel(nn.Module):
         if S < 1 or x0.batch_shape != (B,):
             raise ValueError(f"roll_out needs x0 of batch shape (B,) and z (B, S>=1, L); got {tuple(x0.batch_shape)} and {tuple(z.shape)}")
         exact = self.exact_heading
-        r0 = _ROOT  # packed index of root_orient[0, 0]; [1, 0] is r0 + 3
         if canonicalize_input:
             x = canonicalize(x0, exact=exact)[0]
             beta0 = aligned_heading(-x0.root_orient[:, 0, 0], -x0.root_orient[:, 1, 0], exact)
@@ -218,7 +217,6 @@ class HumorModel(nn.Module):
             w0 = z.new_zeros(B, 2)
         # HuMoR: trans2joint = -(root joint xy) of the canonical first state, fixed for the rollout
         t2j = -x.joints[:, 0, :2]
-        off_j = packed_offset(torch.zeros_like(t2j), t2j)
         xp = pack_state(x)
         inputs, ys, logits, phis = [], [], [], []
         for t in range(S):
@@ -227,20 +225,47 @@ class HumorModel(nn.Module):
             ys.append(y)
             logits.append(c)
             if t + 1 < S:  # re-express y in its own aligned frame F_t
-                phi = aligned_heading(-y[:, r0], -y[:, r0 + 3], exact)
+                xp, phi = canonical_step(y, t2j, exact)
                 phis.append(phi)
-                xp = packed_rotate_z(y + packed_offset(-y[:, :2], t2j), torch.cos(phi), torch.sin(phi)) - off_j
-        Y = torch.stack(ys, 1)  # (B, S, 339), step t in F_{t-1}
-        # F_{t-1} relative to the output frame: heading beta_{t-1} (cumulative), origin -w_{t-1}
-        beta = beta0[:, None] + torch.cumsum(torch.cat([z.new_zeros(B, 1)] + [p[:, None] for p in phis], 1), 1)
-        cb, sb = torch.cos(beta), torch.sin(beta)
-        step_xy = torch.stack([cb * Y[..., 0] - sb * Y[..., 1], sb * Y[..., 0] + cb * Y[..., 1]], -1)
-        w = w0[:, None] + torch.cumsum(step_xy, 1)  # output-frame trans xy of x_1 .. x_S
-        w_prev = torch.cat([w0[:, None], w[:, :-1]], 1)
-        # HuMoR's local-to-world map: G^T (y + trans2joint on joints) - trans2joint on joints - g, g = -w_prev
-        Yw = packed_rotate_z(Y + off_j[:, None], cb, -sb) + packed_offset(w_prev, -t2j[:, None].expand_as(w_prev))
         pm, pv = self.prior(torch.stack(inputs, 1))  # one batched call: the prior does not feed back
+        Yw = _steps_to_output_frame(torch.stack(ys, 1), phis, beta0, w0, t2j)
         return Rollout(unpack_state(Yw), torch.stack(logits, 1), pm, pv)
+
+    def roll_out_prior(self, x0: MotionState, steps: int, sample: bool = False, generator: torch.Generator | None = None) -> tuple[Rollout, Tensor]:
+        """Autoregressive rollout driven by the conditional prior: ``z_t ~ p(z | x_{t-1})``.
+
+        With ``sample=False`` every latent is the prior mean (a deterministic forecast, e.g. to
+        judge a prior on held-out motion); with ``True`` it is drawn from the prior with
+        ``generator`` (HuMoR's random motion sampling). The first state must be canonical, as for
+        :meth:`roll_out` with ``canonicalize_input=False``.
+
+        Args:
+            x0: MotionState (B,), canonical. steps: S >= 1.
+        Returns:
+            ``(Rollout with S steps, z (B, S, L))``; the rollout's prior terms are those the
+            latents were taken from.
+        """
+        B = x0.batch_shape[0] if len(x0.batch_shape) == 1 else -1
+        if steps < 1 or B < 0:
+            raise ValueError(f"roll_out_prior needs x0 of batch shape (B,) and steps >= 1; got {tuple(x0.batch_shape)} and {steps}")
+        t2j = -x0.joints[:, 0, :2]
+        xp = pack_state(x0)
+        ys, logits, phis, zs, pms, pvs = [], [], [], [], [], []
+        for t in range(steps):
+            pm, pv = self.prior(xp)
+            z = pm + torch.sqrt(pv) * torch.randn(pm.shape, generator=generator, dtype=pm.dtype, device=pm.device) if sample else pm
+            y, c = self.decode_packed(xp, z)
+            ys.append(y)
+            logits.append(c)
+            zs.append(z)
+            pms.append(pm)
+            pvs.append(pv)
+            if t + 1 < steps:
+                xp, phi = canonical_step(y, t2j, self.exact_heading)
+                phis.append(phi)
+        zero = xp.new_zeros(B)
+        Yw = _steps_to_output_frame(torch.stack(ys, 1), phis, zero, xp.new_zeros(B, 2), t2j)
+        return Rollout(unpack_state(Yw), torch.stack(logits, 1), torch.stack(pms, 1), torch.stack(pvs, 1)), torch.stack(zs, 1)
 
     def infer(self, states: MotionState) -> LatentInference:
         """Posterior and prior of every transition of observed sequences (HuMoR's ``infer_global_seq``).
@@ -255,15 +280,67 @@ class HumorModel(nn.Module):
         """
         if states.batch_shape[-1] < 2:
             raise ValueError("latent inference needs at least 2 frames")
-        first = states.index(slice(None), 0)
-        R, t = world_to_aligned(states.root_orient[:, :-1], states.trans[:, :-1], self.exact_heading)
-        t2j = trans_to_joint(first)[:, None]
-        prev = transform_state(states.index(slice(None), slice(None, -1)), R, t, t2j)
-        nxt = transform_state(states.index(slice(None), slice(1, None)), R, t, t2j)
-        xp, xn = pack_state(prev), pack_state(nxt)
+        xp, xn = transition_pairs(states, self.exact_heading)
         qm, qv = self.posterior(xp, xn)
         pm, pv = self.prior(xp)
         return LatentInference(qm, qv, pm, pv)
+
+
+def canonical_step(y: Tensor, t2j: Tensor, exact: bool) -> tuple[Tensor, Tensor]:
+    """Re-express predicted packed states in their own aligned frames (one rollout step).
+
+    Args:
+        y (B, 339): states in the frame of their inputs; t2j (B, 2): HuMoR's ``trans2joint`` xy
+            (``-root joint xy`` of the canonical first state); exact: heading numerics.
+    Returns:
+        ``(x (B, 339) canonical, phi (B,))``: ``phi`` is the heading of the new frame relative to
+        the old one (:func:`~slahmr.priors.state.aligned_heading`).
+    """
+    r0 = _ROOT
+    phi = aligned_heading(-y[:, r0], -y[:, r0 + 3], exact)
+    off_j = packed_offset(torch.zeros_like(t2j), t2j)
+    return packed_rotate_z(y + packed_offset(-y[:, :2], t2j), torch.cos(phi), torch.sin(phi)) - off_j, phi
+
+
+def _steps_to_output_frame(Y: Tensor, phis: list[Tensor], beta0: Tensor, w0: Tensor, t2j: Tensor) -> Tensor:
+    """Map rollout outputs, step t in the frame F_{t-1} of its input, into the output frame.
+
+    Args:
+        Y (B, S, 339); phis: S-1 per-step headings (B,) from :func:`canonical_step`; beta0 (B,),
+            w0 (B, 2): heading and trans xy of F_0 in the output frame; t2j (B, 2).
+    Returns:
+        (B, S, 339) in the output frame.
+    """
+    B = Y.shape[0]
+    off_j = packed_offset(torch.zeros_like(t2j), t2j)
+    # F_{t-1} relative to the output frame: heading beta_{t-1} (cumulative), origin -w_{t-1}
+    beta = beta0[:, None] + torch.cumsum(torch.cat([Y.new_zeros(B, 1)] + [p[:, None] for p in phis], 1), 1)
+    cb, sb = torch.cos(beta), torch.sin(beta)
+    step_xy = torch.stack([cb * Y[..., 0] - sb * Y[..., 1], sb * Y[..., 0] + cb * Y[..., 1]], -1)
+    w = w0[:, None] + torch.cumsum(step_xy, 1)  # output-frame trans xy of x_1 .. x_S
+    w_prev = torch.cat([w0[:, None], w[:, :-1]], 1)
+    # HuMoR's local-to-world map: G^T (y + trans2joint on joints) - trans2joint on joints - g, g = -w_prev
+    return packed_rotate_z(Y + off_j[:, None], cb, -sb) + packed_offset(w_prev, -t2j[:, None].expand_as(w_prev))
+
+
+def transition_pairs(states: MotionState, exact: bool = False) -> tuple[Tensor, Tensor]:
+    """Every transition of observed sequences in the aligned frame of its first state (HuMoR's data).
+
+    Each pair ``(x_t, x_{t+1})`` is expressed in the aligned frame of ``x_t``; ``trans2joint``
+    comes from the first frame. This is what :meth:`HumorModel.infer` encodes and what the
+    networks are trained on.
+
+    Args:
+        states: MotionState (B, T), T >= 2, z-up, floor at z = 0.
+    Returns:
+        ``(x_prev, x_next)`` packed, (B, T-1, 339) each.
+    """
+    first = states.index(slice(None), 0)
+    R, t = world_to_aligned(states.root_orient[:, :-1], states.trans[:, :-1], exact)
+    t2j = trans_to_joint(first)[:, None]
+    prev = transform_state(states.index(slice(None), slice(None, -1)), R, t, t2j)
+    nxt = transform_state(states.index(slice(None), slice(1, None)), R, t, t2j)
+    return pack_state(prev), pack_state(nxt)
 
 
 def roll_out_reference(model: HumorModel, x0: MotionState, z: Tensor, canonicalize_input: bool = False) -> Rollout:

@@ -30,6 +30,7 @@ GMM = "gmm"
 DEFAULTS = {"motion": OPEN, "init_gmm": OPEN, "pose": GMM}
 # the shipped open priors (package data, written by `slahmr train-prior`)
 OPEN_FILES = {"motion": "motion_prior.pt", "init_gmm": "init_state_gmm.npz", "pose": "pose_gmm.npz"}
+TRAINING_RECORD = "training.json"  # written beside them: metadata, split, metrics, history
 # body backends the official (AMASS / SMPL-H) files are valid for: SMPL-H exactly; SMPL shares its
 # 22-joint body skeleton
 OFFICIAL_BACKENDS = ("smplh", "smpl")
@@ -57,6 +58,12 @@ def prior_backends(which: str, setting: str) -> tuple[tuple[str, ...], str]:
     path = resolve_path(which, setting)
     if setting == OPEN and not path.exists():
         return BODY_BACKENDS, "the open prior (not shipped yet)"
+    record = path.with_name(TRAINING_RECORD)
+    if setting == OPEN and record.is_file():  # the shipped record: no torch import for config validation
+        import json
+
+        backends = tuple(json.loads(record.read_text())["body_backends"])
+        return backends, f"the open {which} prior {path} (trained for {list(backends)})"
     if which == "motion":
         from . import _io
         from .humor import checkpoint_info

@@ -35,6 +35,7 @@ properties:
       tracks: {$ref: "#/$defs/tracks"}
       keypoints: {$ref: "#/$defs/keypoints"}
       mocap: {$ref: "#/$defs/mocap"}
+      train_prior: {$ref: "#/$defs/train_prior"}
   priors: {$ref: "#/$defs/priors"}
   mocap:
     type: object
@@ -486,3 +487,137 @@ $defs:
         minimum: 0
         default: 0.1
         description: pelvis, knees and wrists are in contact below this height above the floor
+  train_prior:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      Training of the open priors on mocap clip stores (`slahmr train-prior`, `snakemake train_prior`;
+      docs/priors.md): the HuMoR motion prior with HuMoR's recipe adapted to the data size, the
+      initial-state GMM and the pose GMM. Schedule points are fractions of `epochs` (HuMoR: 200 epochs).
+    properties:
+      validation:
+        type: array
+        items: {type: string}
+        minItems: 1
+        default: ["dataset-1_*_happy_*", "dataset-2_*_006", "131_01"]
+        description: "held-out clips: names matching any of these fnmatch patterns (whole clips; the rest train)"
+      width:
+        type: integer
+        minimum: 64
+        multipleOf: 32
+        default: 256
+        description: hidden width of encoder and prior (decoder W ... W, W/2); official 1024
+      depth:
+        type: integer
+        minimum: 1
+        default: 4
+        description: hidden layers of encoder and prior (official 4)
+      decoder_depth:
+        type: integer
+        minimum: 1
+        default: 3
+        description: hidden layers of the decoder (official 3)
+      latent_size:
+        type: integer
+        minimum: 1
+        default: 48
+      epochs:
+        type: integer
+        minimum: 1
+        default: 40
+        description: passes over the training transitions (each clip cut into disjoint windows from a random offset)
+      batch_size:
+        type: integer
+        minimum: 1
+        default: 200
+        description: windows per batch (HuMoR 200)
+      window:
+        type: integer
+        minimum: 1
+        default: 10
+        description: consecutive transitions per window (HuMoR 10)
+      optimizer:
+        enum: [adam, adamax]
+        default: adam
+        description: "HuMoR: adamax at lr 1e-4 for 200 epochs of AMASS"
+      lr:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-3
+      lr_milestones:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1}
+        default: [0.25, 0.4, 0.7]
+        description: fractions of the epochs where the learning rate is multiplied by lr_decay (HuMoR 50, 80, 140 of 200)
+      lr_decay:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.5
+      kl_anneal:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1}
+        minItems: 2
+        maxItems: 2
+        default: [0.0, 0.25]
+        description: the KL weight rises linearly from 0 to its value over these fractions of the epochs (HuMoR 0-50 of 200)
+      sched_sampling:
+        type: array
+        items: {type: number, minimum: 0, maximum: 1}
+        minItems: 2
+        maxItems: 2
+        default: [0.05, 0.1]
+        description: scheduled sampling (true inputs from probability 1 down to 0) over these fractions; autoregressive after (HuMoR 10-20 of 200)
+      standardize:
+        type: boolean
+        default: true
+        description: >
+          train with standardised network inputs and outputs (statistics of the training transitions),
+          folded into the first and last Linear layers at the end: the same architecture and checkpoint,
+          much faster convergence than HuMoR's raw parameterisation (docs/priors.md)
+      select:
+        enum: [best, last]
+        default: best
+        description: "best: the epoch with the lowest autoregressive validation loss after scheduled sampling (HuMoR's best_model.pth); last: the final epoch"
+      val_every:
+        type: integer
+        minimum: 1
+        default: 1
+        description: epochs between validation passes
+      loss_weights:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: HuMoR's loss weights (train_humor.cfg); body_* are its smpl_joint and smpl_joint_consistency losses with the configured body model
+        properties:
+          trans: {type: number, minimum: 0, default: 1.0}
+          trans_vel: {type: number, minimum: 0, default: 1.0}
+          root_orient: {type: number, minimum: 0, default: 1.0}
+          root_orient_vel: {type: number, minimum: 0, default: 1.0}
+          pose_body: {type: number, minimum: 0, default: 1.0}
+          joints: {type: number, minimum: 0, default: 1.0}
+          joints_vel: {type: number, minimum: 0, default: 1.0}
+          contacts: {type: number, minimum: 0, default: 0.01}
+          contacts_vel: {type: number, minimum: 0, default: 0.01}
+          body_joints: {type: number, minimum: 0, default: 1.0}
+          body_consistency: {type: number, minimum: 0, default: 1.0}
+          kl: {type: number, minimum: 0, default: 4.0e-4}
+      init_gmm_components:
+        type: integer
+        minimum: 1
+        default: 12
+        description: components of the initial-state GMM (official 12)
+      init_gmm_reg_covar:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-6
+        description: added to its covariance diagonals (official 1e-6)
+      pose_gmm_components:
+        type: integer
+        minimum: 1
+        default: 8
+      pose_gmm_reg_covar:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e-4
+        description: added to the pose GMM's covariance diagonals, rad^2

@@ -53,7 +53,10 @@ def test_official_files_are_refused_with_anny(files):
     with pytest.raises(ConfigError, match=r"priors\.init_gmm: the official HuMoR initial-state GMM"):
         check_prior_body({"init_gmm": files["gmm"]}, "anny")
     check_prior_body({"motion": files["official"], "init_gmm": files["gmm"]}, "smplh")
-    check_prior_body({"motion": files["official"]}, "smpl")
+    check_prior_body({"motion": files["official"], "init_gmm": files["gmm"]}, "smpl")
+    # the shipped open initial-state GMM (the default) is trained for anny: refused with SMPL
+    with pytest.raises(ConfigError, match=r"priors\.init_gmm: the open init_gmm prior .* not 'smpl'"):
+        check_prior_body({"motion": files["official"]}, "smpl")
     # validate_config applies the rule; without a body section the backend is the default, anny
     with pytest.raises(ConfigError, match="not 'anny'"):
         validate_config({"priors": {"motion": files["official"]}})

@@ -300,6 +300,22 @@ def window_loss(
     return total, acc
 
 
+def balanced_weights(data: Transitions, weights: Mapping[str, float], reference: str = "joints_vel") -> dict[str, float]:
+    """Loss weights with every regression term measured in units of its typical change per frame.
+
+    Each state term's weight is multiplied by ``msd(reference) / msd(term)``, ``msd`` the mean
+    squared one-frame change of the term in the training transitions (``x_next - x_prev``); the
+    body-model joint terms take the factor of ``joints``. With HuMoR's unit weights the joint
+    and root *velocities* (m/s, rad/s) dominate the loss by two orders of magnitude, and a short
+    training never gets the positions right; balanced, an error of one typical per-frame change
+    costs the same in every term. Contacts and KL keep their weights.
+    """
+    msd = {k: float(((data.next[:, s] - data.prev[:, s]) ** 2).mean()) for k, s in _SLICE.items()}
+    f = {k: msd[reference] / max(v, 1e-12) for k, v in msd.items()}
+    f["body_joints"] = f["body_consistency"] = f["joints"]
+    return {k: w * f.get(k, 1.0) for k, w in weights.items()}
+
+
 def dataset_loss(model: HumorModel, data: Transitions, p: Mapping[str, Any], p_gt: float, seed: int) -> dict[str, float]:
     """The objective over all windows of ``data`` (full KL weight), with a fixed generator: comparable across epochs."""
     gen = torch.Generator().manual_seed(seed)
@@ -349,6 +365,9 @@ def train_motion_prior(
     model = StandardizedHumor.from_transitions(train, **arch) if p["standardize"] else HumorModel(**arch)
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
+    if p["balance_terms"]:
+        p = {**p, "loss_weights": balanced_weights(train, p["loss_weights"])}
+        log.info("balanced loss weights: %s", {k: round(v, 3) for k, v in p["loss_weights"].items()})
     opt_cls = {"adam": torch.optim.Adam, "adamax": torch.optim.Adamax}[p["optimizer"]]
     opt = opt_cls(model.parameters(), lr=p["lr"])
     W, B = p["window"], p["batch_size"]
@@ -395,6 +414,7 @@ def train_motion_prior(
         chosen = {"rule": "last epoch", "epoch": p["epochs"] - 1, "val_loss": history[-1].get("val_ar", {}).get("loss")}
     if isinstance(model, StandardizedHumor):
         model = model.fold()
+    chosen["loss_weights"] = dict(p["loss_weights"])
     return model.eval(), history, chosen
 
 
@@ -589,7 +609,7 @@ def train_priors(
 
 
 def _recipe(p: Mapping[str, Any]) -> dict[str, Any]:
-    keys = ("epochs", "batch_size", "window", "lr", "optimizer", "lr_milestones", "lr_decay", "kl_anneal", "sched_sampling", "loss_weights", "select", "standardize")
+    keys = ("epochs", "batch_size", "window", "lr", "optimizer", "lr_milestones", "lr_decay", "kl_anneal", "sched_sampling", "loss_weights", "balance_terms", "select", "standardize")
     return {k: p[k] for k in keys}
 
 

@@ -506,7 +506,7 @@ $defs:
         type: integer
         minimum: 64
         multipleOf: 32
-        default: 256
+        default: 128
         description: hidden width of encoder and prior (decoder W ... W, W/2); official 1024
       depth:
         type: integer
@@ -525,7 +525,7 @@ $defs:
       epochs:
         type: integer
         minimum: 1
-        default: 40
+        default: 150
         description: passes over the training transitions (each clip cut into disjoint windows from a random offset)
       batch_size:
         type: integer
@@ -575,6 +575,13 @@ $defs:
           train with standardised network inputs and outputs (statistics of the training transitions),
           folded into the first and last Linear layers at the end: the same architecture and checkpoint,
           much faster convergence than HuMoR's raw parameterisation (docs/priors.md)
+      balance_terms:
+        type: boolean
+        default: true
+        description: >
+          multiply each state term's weight by msd(joints_vel) / msd(term), msd the mean squared
+          one-frame change in the training data: errors count in units of the typical change per
+          frame (HuMoR's unit weights let the velocities dominate; docs/priors.md)
       select:
         enum: [best, last]
         default: best
@@ -619,5 +626,7 @@ $defs:
       pose_gmm_reg_covar:
         type: number
         exclusiveMinimum: 0
-        default: 1.0e-4
-        description: added to the pose GMM's covariance diagonals, rad^2
+        default: 1.0e-2
+        description: >
+          added to the pose GMM's covariance diagonals, rad^2 (0.1 rad standard deviation at least:
+          the best held-out likelihood on the shipped split, and held-out energies in the tens)

@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
     "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),
     "cameras": ("slahmr.cameras.step", "relative cameras of a chunk (SfM with people masked, or import) -> cameras.h5"),
+    "train-prior": ("slahmr.priors.train", "train the open motion prior, init-state GMM and pose GMM on clip stores"),
     "schema": ("slahmr.tools_cli", "print the artifact schemas (Markdown with --markdown)"),
     "inspect": ("slahmr.tools_cli", "summarise an artifact: datasets, shapes, attributes, provenance"),
 }

@@ -202,8 +202,8 @@ def test_video_official_layout_with_pkl_and_shots(tmp_path):
     assert p["format"] == "track_preds" and p["shots"].endswith("park.json") and p["chunks"] == ["shot-0", "shot-1"]
     assert plan.tracks_inputs("c", "park")["shots"].endswith("park.json")
     targets = plan.final_targets()  # exports of every chunk; no report (no ground truth)
-    assert targets[0].endswith("results/c/park/shot-0/world_results_stage2.npz")
-    assert targets[1].endswith("results/c/park/shot-1/world_results_stage2.npz")
+    assert targets[0].endswith("results/c/park/shot-0/world_results_stage3.npz")
+    assert targets[1].endswith("results/c/park/shot-1/world_results_stage3.npz")
     assert not any(t.endswith("metrics.md") for t in targets)
 
 

@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
+import torch
 
-from slahmr import InputError
+from slahmr import InputError, artifacts
 from slahmr.optim.fit import run_fit
 from optim_problem import make_problem, write_chunk_artifacts
 from toy_body import IdentityPosePrior
@@ -57,7 +58,7 @@ def test_fit_stage3_writes_a_valid_artifact(tmp_path):
 
     n = torch.get_num_threads()
     chunk, truth, body = make_problem(B=2, T=24, sfm_scale=2.0)
-    paths = _write_inputs(tmp_path, chunk)
+    paths = write_chunk_artifacts(tmp_path, chunk)
     prior = IdentityPosePrior(sigma=10.0)
     params = {**PARAMS, "threads": 1, "stage3": {"max_steps": 3, "max_iter": 3, "fallback": {"data_ratio": 1e6}}}
     try:
@@ -92,7 +93,7 @@ def test_cli_fit_stage3_loads_the_configured_priors(tmp_path, capsys):
     from stage3_models import tiny_init_gmm, tiny_motion
 
     chunk, _, _ = make_problem(B=1, T=22, sfm_scale=2.0)
-    paths = _write_inputs(tmp_path, chunk)
+    paths = write_chunk_artifacts(tmp_path, chunk)
     meta = {"skeleton": "anny", "body_backends": ["anny"], "fps": 30}
     save_humor(tmp_path / "motion.pt", tiny_motion(width=64).float(), meta)
     save_gmm(tmp_path / "init.npz", tiny_init_gmm(), meta)

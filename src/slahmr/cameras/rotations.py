@@ -33,9 +33,14 @@ def project_so3(M: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Rotation angle(s) in radians of R (...,3,3)."""
+    """Rotation angle(s) in radians of R (...,3,3).
+
+    ``atan2(sin, cos)`` from the skew and trace parts: accurate at every angle (``arccos`` of the
+    trace alone loses half the digits near 0 and pi: ~1e-8 rad for an exact identity).
+    """
     c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.arccos(np.clip(c, -1.0, 1.0))
+    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1) / 2.0
+    return np.arctan2(np.linalg.norm(v, axis=-1), c)
 
 
 def homography_rotation(H: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, float]:

@@ -63,6 +63,7 @@ def main() -> None:
     ap.add_argument("--motion-prior", default="open", help="priors.motion setting")
     ap.add_argument("--init-gmm", default="open", help="priors.init_gmm setting")
     ap.add_argument("--stage3", default="{}", help="steps.fit.stage3 overrides as JSON")
+    ap.add_argument("--breakdown", action="store_true", help="after stage 2: time each term of the stage-2 objective (best of 5)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -107,6 +108,8 @@ def main() -> None:
         out["stage2_alpha"] = state.alpha
         out["stage2_scale_err"] = abs(state.alpha / prob.true_alpha - 1)
         alpha = state.alpha
+        if args.breakdown:
+            out.update(breakdown(chunk, body, prior, state, p, out["stage2_evaluations"]))
     if 3 in stages:
         from slahmr.optim.stage3 import fit_stage3
 
@@ -138,6 +141,71 @@ def main() -> None:
     out.update(last)
     for k, v in out.items():
         print(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")
+
+
+def _best(fn, repeats: int = 5) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float]:
+    """Per-term cost of one evaluation of the stage-2 objective at the stage-2 solution.
+
+    Each entry is the best of 5 of the term's forward pass, given its inputs (``body_joints_kp``:
+    the joints-only body model with keypoints, ``body_vertices``: the same with the skinned mesh,
+    what the official code evaluates at every step); ``total_fwd_bwd`` is the whole objective with
+    its backward pass, and ``*_share`` the fraction of the stage's wall time it accounts for
+    (per-evaluation cost times the number of evaluations).
+    """
+    from slahmr.optim import losses
+
+    sigma, mask, T = p["sigma_px"], chunk.mask, chunk.T
+    root, trans, z = (x.detach().clone().requires_grad_(True) for x in (state.root_orient, state.trans, state.pose_z))
+    shape, log_alpha = state.shape.detach().clone().requires_grad_(True), state.log_alpha.detach().clone().requires_grad_(True)
+    w = {k: float(v) for k, v in p["stage2"]["weights"].items()}
+    with torch.no_grad():
+        pose = prior.decode(z)
+        out = body(root, pose, trans, shape[:, None], keypoints=True)
+
+    def total():
+        pz = prior.decode(z)
+        o = body(root, pz, trans, shape[:, None], keypoints=True)
+        terms = {
+            "joints2d": losses.reprojection(o.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
+            "joints3d_smooth": losses.joint_smoothness(o.joints, mask),
+            "pose_prior": losses.masked_sum(prior.energy(z), mask),
+            "shape_prior": losses.shape_prior(body.shape_prior(shape), T),
+        }
+        return sum(w.get(k, 1.0) * v for k, v in terms.items())
+
+    def fwd_bwd():
+        for x in (root, trans, z, shape, log_alpha):
+            x.grad = None
+        total().backward()
+
+    with torch.no_grad():
+        t = {
+            "pose_decode": _best(lambda: prior.decode(z)),
+            "body_joints_kp": _best(lambda: body(root, pose, trans, shape[:, None], keypoints=True)),
+            "body_vertices": _best(lambda: body(root, pose, trans, shape[:, None], keypoints=True, vertices=True)),
+            "joints2d": _best(lambda: losses.reprojection(out.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask)),
+            "joints3d_smooth": _best(lambda: losses.joint_smoothness(out.joints, mask)),
+            "pose_prior": _best(lambda: losses.masked_sum(prior.energy(z), mask)),
+            "shape_prior": _best(lambda: losses.shape_prior(body.shape_prior(shape), T)),
+            "total_fwd": _best(total),
+        }
+    t["total_fwd_bwd"] = _best(fwd_bwd)
+    res = {f"stage2_term_{k}_ms": 1000 * v for k, v in t.items()}
+    stage_s = state.run.wall_time_s
+    for k in ("body_joints_kp", "total_fwd_bwd"):
+        res[f"stage2_term_{k}_share"] = t[k] * evaluations / stage_s
+    res["stage2_vertices_vs_joints"] = t["body_vertices"] / t["body_joints_kp"]
+    return res
 
 
 if __name__ == "__main__":

@@ -1,0 +1,125 @@
+"""Accuracy beyond the demo: fresh synthetic sequences through the whole pipeline.
+
+    python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--work /tmp/acc1] [--dry-run]
+
+Draws ``--sequences`` new synthetic sequences (``slahmr.synth``) from ``--seed``: camera types
+cycled through every built-in trajectory in a seeded order (walk, follow, pan, handheld_pan, orbit,
+near_static, static), 1-4 people, clips, layout and sequence seeds drawn. The sequence seeds are
+``100000 + 1000 * seed + i``, disjoint from the demo's (1, 2, 3). Nothing here is tuned: the
+generator runs with its defaults (noise 1, the shipped clips).
+
+It then writes a configuration with one ``synth`` dataset ``accuracy<seed>`` (work and results
+under ``--work``), runs ``snakemake --cores N --keep-going`` on it with the default steps (the
+same settings as ``config.yaml``) and prints
+
+* the drawn sequences,
+* the phase table (``results/accuracy<seed>/metrics.md``: W-MPJPE, WA-MPJPE, Acc, PA-MPJPE per
+  phase, camera and scale columns, fallbacks and failures),
+* per-sequence W-MPJPE / WA-MPJPE of every phase and the camera / scale errors,
+* the paper's relative gains (EgoBody, Table 1) next to ours,
+* the wall time.
+
+Record the figures in docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from slahmr.synth.spec import SequenceSpec  # noqa: E402
+
+CAMERAS = ("walk", "follow", "pan", "handheld_pan", "orbit", "near_static", "static")
+# EgoBody, Table 1 of the paper: W-MPJPE / WA-MPJPE / Acc (mm)
+PAPER = {"PHALP+": (387.8, 204.9, 307.6), "full system": (141.1, 101.2, 25.78)}
+
+
+def draw_specs(n: int, seed: int, frames: int) -> list[SequenceSpec]:
+    """``n`` sequence specs drawn from ``seed`` (every camera type before any repeats)."""
+    rng = np.random.default_rng(seed)
+    order = list(rng.permutation(CAMERAS))
+    specs = []
+    for i in range(n):
+        cam = str(order[i % len(order)])
+        people = int(rng.integers(1, 5))
+        layout = str(rng.choice(["cross", "random"]))
+        specs.append(SequenceSpec(name=f"s{i:02d}_{cam}_{people}p", frames=frames, people=people, camera=cam,
+                                  layout=layout, seed=100000 + 1000 * seed + i))
+    return specs
+
+
+def write_config(specs: list[SequenceSpec], work: Path, dataset: str) -> Path:
+    cfg = {
+        "work_dir": str(work / "work"),
+        "results_dir": str(work / "results"),
+        "datasets": [{"name": dataset, "type": "synth", "root": str(work / "synth"),
+                      "options": {"preset": "none", "specs": [s.to_dict() for s in specs]}}],
+    }
+    path = work / "config.yaml"
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def per_sequence(chunks_csv: Path) -> pd.DataFrame:
+    df = pd.read_csv(chunks_csv)
+    cols = [c for c in ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm") if c in df]
+    wide = df.pivot_table(index="seq", columns="phase", values=cols, aggfunc="mean")
+    wide.columns = [f"{p}:{m.replace('_mm', '')}" for m, p in wide.columns]
+    cam = df.groupby("seq")[[c for c in ("ate_pct", "rre_deg", "alpha_err_pct") if c in df]].max()
+    return wide.join(cam).round(1)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sequences", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--work", default=None, help="folder for everything (default /tmp/slahmr-accuracy-<seed>)")
+    ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument("--dry-run", action="store_true", help="print the sequences and the plan only")
+    args = ap.parse_args()
+
+    work = Path(args.work or f"/tmp/slahmr-accuracy-{args.seed}").resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    dataset = f"accuracy{args.seed}"
+    specs = draw_specs(args.sequences, args.seed, args.frames)
+    for s in specs:
+        print(f"seq={s.name} camera={s.camera} people={s.people} layout={s.layout} frames={s.frames} seed={s.seed}")
+    cfg = write_config(specs, work, dataset)
+    cmd = [sys.executable, "-m", "snakemake", "--cores", str(args.cores), "--keep-going", "--rerun-incomplete",
+           "--configfile", str(cfg)] + (["-n"] if args.dry_run else [])
+    t0 = time.perf_counter()
+    rc = subprocess.run(cmd, cwd=REPO).returncode
+    wall = time.perf_counter() - t0
+    if args.dry_run:
+        return rc
+    res = work / "results" / dataset
+    md, chunks = res / "metrics.md", res / "metrics_chunks.csv"
+    if not md.is_file():
+        print(f"no report ({md}); snakemake exit {rc}; logs in {work / 'work' / 'logs' / dataset}", file=sys.stderr)
+        return 1
+    print("\n" + md.read_text())
+    if chunks.is_file():
+        print(per_sequence(chunks).to_string())
+        table = pd.read_csv(res / "metrics.csv").set_index("phase")
+        first, last = table.index[0], table.index[-1]
+        ours = [table.loc[last, c] / table.loc[first, c] for c in ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm")]
+        paper = [b / a for a, b in zip(*PAPER.values())]
+        print(f"\nratio {last} / {first} (W-MPJPE, WA-MPJPE, Acc): ours "
+              + " / ".join(f"{r:.2f}" for r in ours) + "; paper (EgoBody) " + " / ".join(f"{r:.2f}" for r in paper))
+    print(f"wall_s={wall:.0f} snakemake_exit={rc} sequences={len(specs)} work={work}")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 from optim_problem import make_problem, write_chunk_artifacts
-from slahmr import InputError
+from slahmr import InputError, artifacts
 from slahmr.datasets.ground_truth import GroundTruth, write_gt_npz
 from slahmr.evaluation.evaluate import ChunkEvaluation
 from slahmr.evaluation.export import read_world_results
-from slahmr.evaluation.export_cli import export_chunk
+from slahmr.evaluation.export_cli import export_chunk, world_to_zup
 from slahmr.evaluation.report import write_report
 from slahmr.evaluation.run import evaluate_files
+from slahmr.body.skeleton import SMPL_JOINTS
 from slahmr.mocap.bvh import read_bvh
 from slahmr.optim.fit import run_fit
 from toy_body import IdentityPosePrior
@@ -94,3 +95,13 @@ def test_export_world_results_bvh_and_video(fitted):
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
     motion = read_bvh(out / "bvh" / "000.bvh")
     assert motion.frame_time == pytest.approx(1 / 30)
+    # round trip: the BVH re-imported by our reader gives the exported joints (z-up world) within 1 mm
+    s2 = artifacts.read(fitted["work"] / "stage2.h5", "stage2")
+    idx = np.flatnonzero(np.asarray(s2["vis"])[0] >= 0)
+    R, t = world_to_zup(np.array([0.0, -1.0, 0.0]), None)  # stage 2 has no floor: the camera world's -y is up
+    expected = res.joints[0, idx].astype(np.float64) @ R.T + t
+    _, positions = motion.world()  # joints in the file's (depth-first) order
+    positions = positions[:, [motion.skeleton.index(n) for n in SMPL_JOINTS]]
+    assert motion.num_frames == len(idx) and positions.shape == (len(idx), 22, 3)
+    err = np.abs(positions - expected).max(axis=(0, 2))
+    assert err.max() < 1e-3, err.round(4)

@@ -752,7 +752,7 @@ $defs:
         type: integer
         minimum: 64
         multipleOf: 32
-        default: 128
+        default: 256
         description: hidden width of encoder and prior (decoder W ... W, W/2); official 1024
       depth:
         type: integer

@@ -75,8 +75,9 @@ def per_sequence(chunks_csv: Path) -> pd.DataFrame:
     cols = [c for c in ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm") if c in df]
     wide = df.pivot_table(index="seq", columns="phase", values=cols, aggfunc="mean")
     wide.columns = [f"{p}:{m.replace('_mm', '')}" for m, p in wide.columns]
-    cam = df.groupby("seq")[[c for c in ("ate_pct", "rre_deg", "alpha_err_pct") if c in df]].max()
-    return wide.join(cam).round(1)
+    last = df[df["phase"] == df["phase"].iloc[-1]].set_index("seq")  # the last phase's camera / scale errors
+    cam = last[[c for c in ("ate_pct", "rre_deg", "alpha", "alpha_true", "alpha_err_pct") if c in last]]
+    return wide.join(cam).round(2)
 
 
 def main() -> int:

@@ -31,7 +31,8 @@ from slahmr.body import load_body_model
 from slahmr.body.skeleton import EVAL14_FROM_SMPL22
 from slahmr.config import step_params
 from slahmr.evaluation.metrics import Flattened, joint_metrics
-from slahmr.optim.stages import fit_stage1, fit_stage2, initial_state, world_joints
+from slahmr.optim.lbfgs import weighted_total
+from slahmr.optim.stages import fit_stage1, fit_stage2, initial_state, stage2_terms, world_joints
 from slahmr.priors.resolve import load_init_prior, load_motion_prior, load_pose_prior
 from slahmr.synth.problem import load_clips, make_problem
 
@@ -172,16 +173,8 @@ def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float
         pose = prior.decode(z)
         out = body(root, pose, trans, shape[:, None], keypoints=True)
 
-    def total():
-        pz = prior.decode(z)
-        o = body(root, pz, trans, shape[:, None], keypoints=True)
-        terms = {
-            "joints2d": losses.reprojection(o.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
-            "joints3d_smooth": losses.joint_smoothness(o.joints, mask),
-            "pose_prior": losses.masked_sum(prior.energy(z), mask),
-            "shape_prior": losses.shape_prior(body.shape_prior(shape), T),
-        }
-        return sum(w.get(k, 1.0) * v for k, v in terms.items())
+    def total():  # the stage's own objective, as run_lbfgs weights it
+        return weighted_total(stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma), w)
 
     def fwd_bwd():
         for x in (root, trans, z, shape, log_alpha):

@@ -127,11 +127,29 @@ def fit_stage1(chunk: Chunk, body: BodyModel, state: FitState, cfg: Mapping[str,
     return FitState(root.detach(), trans.detach(), s.pose_z, s.pose_body, s.shape, s.log_alpha, run)
 
 
+def stage2_terms(
+    chunk: Chunk, body: BodyModel, prior: PosePrior, root: Tensor, trans: Tensor, z: Tensor, shape: Tensor, log_alpha: Tensor, sigma: float
+) -> dict[str, Tensor]:
+    """The unweighted terms of the stage-2 objective.
+
+    Args:
+        root, trans (BxTx3), z (BxTxD) pose variable, shape (BxS), log_alpha (); sigma: robust 2D scale (px).
+    """
+    mask = chunk.mask
+    pose = prior.decode(z)
+    out = body(root, pose, trans, shape[:, None], keypoints=True)
+    return {
+        "joints2d": losses.reprojection(out.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
+        "joints3d_smooth": losses.joint_smoothness(out.joints, mask),
+        "pose_prior": losses.masked_sum(prior.energy(z), mask),
+        "shape_prior": losses.shape_prior(body.shape_prior(shape), chunk.T),
+    }
+
+
 def fit_stage2(
     chunk: Chunk, body: BodyModel, prior: PosePrior, state: FitState, cfg: Mapping[str, Any], lbfgs: Mapping[str, Any], sigma: float
 ) -> FitState:
     """Smooth fit: root, translation, pose variable, shape and (if allowed) log alpha."""
-    mask = chunk.mask
     s = state.detached()
     root, trans, z, shape = _param(s.root_orient), _param(s.trans), _param(s.pose_z), _param(s.shape)
     log_alpha = s.log_alpha.detach().clone()
@@ -140,19 +158,9 @@ def fit_stage2(
     if opt_scale:
         log_alpha = _param(log_alpha)
         params.append(log_alpha)
-    T = chunk.T
 
     def terms():
-        pose = prior.decode(z)
-        out = body(root, pose, trans, shape[:, None], keypoints=True)
-        return {
-            "joints2d": losses.reprojection(
-                out.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask
-            ),
-            "joints3d_smooth": losses.joint_smoothness(out.joints, mask),
-            "pose_prior": losses.masked_sum(prior.energy(z), mask),
-            "shape_prior": losses.shape_prior(body.shape_prior(shape), T),
-        }
+        return stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma)
 
     run = run_lbfgs(params, terms, _weights(cfg), cfg["steps"], desc="stage 2 (smooth fit)", **lbfgs)
     with torch.no_grad():

@@ -171,7 +171,7 @@ def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float
     w = {k: float(v) for k, v in p["stage2"]["weights"].items()}
     with torch.no_grad():
         pose = prior.decode(z)
-        out = body(root, pose, trans, shape[:, None], keypoints=True)
+        joints, keypoints = body.joints_keypoints(root, pose, trans, shape[:, None])
 
     def total():  # the stage's own objective, as run_lbfgs weights it
         return weighted_total(stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma), w)
@@ -184,10 +184,10 @@ def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float
     with torch.no_grad():
         t = {
             "pose_decode": _best(lambda: prior.decode(z)),
-            "body_joints_kp": _best(lambda: body(root, pose, trans, shape[:, None], keypoints=True)),
+            "body_joints_kp": _best(lambda: body.joints_keypoints(root, pose, trans, shape[:, None])),
             "body_vertices": _best(lambda: body(root, pose, trans, shape[:, None], keypoints=True, vertices=True)),
-            "joints2d": _best(lambda: losses.reprojection(out.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask)),
-            "joints3d_smooth": _best(lambda: losses.joint_smoothness(out.joints, mask)),
+            "joints2d": _best(lambda: losses.reprojection(keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask)),
+            "joints3d_smooth": _best(lambda: losses.joint_smoothness(joints, mask)),
             "pose_prior": _best(lambda: losses.masked_sum(prior.energy(z), mask)),
             "shape_prior": _best(lambda: losses.shape_prior(body.shape_prior(shape), T)),
             "total_fwd": _best(total),

@@ -21,23 +21,32 @@ def test_forward_kinematics_against_a_per_joint_loop():
     from slahmr.body.kinematics import forward_kinematics, tree_levels
     from slahmr.geometry import rotvec_to_rotmat
 
-    parents = sk.SMPL_PARENTS
-    assert len(tree_levels(parents)) == 8
+    assert len(tree_levels(sk.SMPL_PARENTS)) == 8
     g = torch.Generator().manual_seed(0)
+    # SMPL's order is already depth order (no permutation); the second tree is not (depths 0 1 2 1 2 3)
+    for parents in (sk.SMPL_PARENTS, (-1, 0, 1, 0, 3, 2)):
+        J = len(parents)
+        R = rotvec_to_rotmat(0.5 * torch.randn(4, 3, J, 3, generator=g, dtype=torch.float64))
+        rest = torch.randn(4, 1, J, 3, generator=g, dtype=torch.float64)
+        G, P = forward_kinematics(R, rest, parents)
+        for b in range(4):
+            for t in range(3):
+                Gr, Pr = [None] * J, [None] * J
+                for j, p in enumerate(parents):
+                    if p < 0:
+                        Gr[j], Pr[j] = R[b, t, j], rest[b, 0, j]
+                    else:
+                        Gr[j] = Gr[p] @ R[b, t, j]
+                        Pr[j] = Pr[p] + Gr[p] @ (rest[b, 0, j] - rest[b, 0, p])
+                assert torch.allclose(torch.stack(Pr), P[b, t], atol=1e-12)
+                assert torch.allclose(torch.stack(Gr), G[b, t], atol=1e-12)
+        # exact gradients (the permutation and the level splits have their own backward)
+        Rq = R[:1, :1].clone().requires_grad_()
+        rq = rest[:1].clone().requires_grad_()
+        assert torch.autograd.gradcheck(lambda a, c: forward_kinematics(a, c, parents), (Rq, rq))
+    parents = sk.SMPL_PARENTS
     R = rotvec_to_rotmat(0.5 * torch.randn(4, 3, 22, 3, generator=g, dtype=torch.float64))
     rest = torch.randn(4, 1, 22, 3, generator=g, dtype=torch.float64)
-    G, P = forward_kinematics(R, rest, parents)
-    for b in range(4):
-        for t in range(3):
-            Gr, Pr = [None] * 22, [None] * 22
-            for j, p in enumerate(parents):
-                if p < 0:
-                    Gr[j], Pr[j] = R[b, t, j], rest[b, 0, j]
-                else:
-                    Gr[j] = Gr[p] @ R[b, t, j]
-                    Pr[j] = Pr[p] + Gr[p] @ (rest[b, 0, j] - rest[b, 0, p])
-            assert torch.allclose(torch.stack(Pr), P[b, t], atol=1e-12)
-            assert torch.allclose(torch.stack(Gr), G[b, t], atol=1e-12)
     # identity rotations reproduce the rest pose; gradients flow to rotations and rest joints
     I = torch.eye(3, dtype=torch.float64).expand(22, 3, 3)
     assert torch.allclose(forward_kinematics(I, rest[0, 0], parents)[1], rest[0, 0])

@@ -80,6 +80,12 @@ _TABLE_KEYS = ("gather", "const", "a0", "a1", "step", "last_segment", "base", "n
 assert [_J[f"{s}_{j}"] for j in ("shoulder", "elbow", "wrist") for s in ("left", "right")] == list(range(16, 22))
 
 
+# joints whose A-pose -> T-pose correction is not the identity (L/R shoulders, elbows, wrists:
+# the last six SMPL body joints), and their parents (L/R collars, shoulders, elbows)
+ARM_JOINTS = slice(16, 22)
+_ARM_PARENTS = list(SMPL_PARENTS[16:22])
+
+
 def bone_segments(bone_labels: list[str], bone_parents: list[int]) -> list[int]:
     """The SMPL joint whose transform each anny bone follows: its own if driven, else its parent's."""
     driven = {b: _J[j] for j, bones in SMPL_TO_ANNY.items() for b in bones}
@@ -119,7 +125,8 @@ def tpose_from_apose(h: Tensor) -> tuple[Tensor, Tensor]:
         h (...x22x3): A-pose joints in the SMPL frame.
     Returns:
         ``(H (...x22x3), A (...x22x3x3))``: T-pose joints and each joint's global rotation from the
-        A-pose to the T-pose (identity except upper arms, forearms and hands).
+        A-pose to the T-pose (identity except upper arms, forearms and hands, the joints
+        ``ARM_JOINTS``: products with ``A`` need only those six).
     """
     # joints 16..21 are (L, R) shoulders, elbows, wrists: the last six, so two slices do both arms
     sh, el, wr = h[..., 16:18, :], h[..., 18:20, :], h[..., 20:22, :]
@@ -147,7 +154,8 @@ def apose_local_rotmats(R: Tensor, A: Tensor) -> Tensor:
     """SMPL-convention local rotations (about the T-pose) -> local rotations about the A-pose.
 
     With ``G_j`` the T-pose FK rotations, the A-pose FK must give ``G_j A_j``; hence
-    ``L_j = A_parent^T R_j A_j`` (the root's ``A`` is the identity).
+    ``L_j = A_parent^T R_j A_j``. ``A`` is the identity outside the arms, whose parents
+    (collars, shoulders, elbows) are in the arms or have ``A = I``: only the six arm joints change.
 
     Args:
         R (...x22x3x3): SMPL local rotations.
@@ -155,10 +163,18 @@ def apose_local_rotmats(R: Tensor, A: Tensor) -> Tensor:
     Returns:
         (...x22x3x3) local rotations to pose anny's A-pose rest with.
     """
-    par = [max(p, 0) for p in SMPL_PARENTS]
-    Ap = A[..., par, :, :].clone()
-    Ap[..., 0, :, :] = torch.eye(3, dtype=A.dtype, device=A.device)
-    return Ap.transpose(-1, -2) @ R @ A
+    arm = A[..., ARM_JOINTS, :, :]
+    Ap = A[..., _ARM_PARENTS, :, :]
+    R_rest, R_arm = torch.split(R, [ARM_JOINTS.start, NUM_JOINTS - ARM_JOINTS.start], dim=-3)
+    L = Ap.transpose(-1, -2) @ R_arm @ arm
+    return torch.cat([R_rest.expand(*L.shape[:-3], -1, 3, 3), L], dim=-3)
+
+
+def apply_arm_corrections(G: Tensor, A: Tensor) -> Tensor:
+    """``G_j A_j`` for every joint (...x22x3x3), multiplying only the arm joints (``A = I`` elsewhere)."""
+    G_rest, G_arm = torch.split(G, [ARM_JOINTS.start, NUM_JOINTS - ARM_JOINTS.start], dim=-3)
+    GA = G_arm @ A[..., ARM_JOINTS, :, :]
+    return torch.cat([G_rest.expand(*GA.shape[:-3], -1, 3, 3), GA], dim=-3)
 
 
 def phenotype_tables(mask: Tensor, extrapolate: bool = False) -> dict[str, Tensor]:
@@ -410,4 +426,4 @@ class AnnyBody(BodyModel):
         H, A = tpose_from_apose(h)
         G, X = forward_kinematics(local_rotmats(root_orient, pose_body), H, SMPL_PARENTS)
         t = trans[..., None, :]
-        return X + t, self._keypoints_from_transforms(coeffs, h, G @ A, X) + t
+        return X + t, self._keypoints_from_transforms(coeffs, h, apply_arm_corrections(G, A), X) + t

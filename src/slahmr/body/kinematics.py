@@ -41,6 +41,38 @@ def _chain(parents: tuple[int, ...]):
     return tuple(order), tuple(slices), tuple(local), tuple(inverse)
 
 
+class _Permute(torch.autograd.Function):
+    """``x.index_select(dim, perm)`` for a permutation ``perm``, whose backward is the inverse
+    permutation (autograd's generic one zero-fills a full-size gradient and scatters into it)."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, dim: int, perm: Tensor, inv: Tensor) -> Tensor:
+        ctx.dim, ctx.inv = dim, inv
+        return x.index_select(dim, perm)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        return grad.index_select(ctx.dim, ctx.inv), None, None, None
+
+
+def permute(x: Tensor, dim: int, perm: Tensor, inv: Tensor) -> Tensor:
+    """``x`` with its axis ``dim`` reordered by the permutation ``perm`` (``inv`` its inverse)."""
+    return _Permute.apply(x, dim, perm, inv)
+
+
+@functools.cache
+def _chain_indices(parents: tuple[int, ...], device: torch.device) -> tuple[Tensor | None, Tensor, tuple[Tensor, ...], Tensor | None]:
+    """:func:`_chain` as index tensors on ``device`` (made once: this is called at every evaluation):
+    depth order, each joint's parent (root: itself), the per-level parent positions, the inverse
+    permutation; the two permutations are None when the joints are already in depth order."""
+    order, _, local, inverse = _chain(parents)
+    idx = lambda seq: torch.tensor(seq, device=device)  # noqa: E731
+    par = idx([max(parents[j], 0) for j in order])
+    if order == tuple(range(len(parents))):
+        return None, par, tuple(idx(loc) for loc in local), None
+    return idx(order), par, tuple(idx(loc) for loc in local), idx(inverse)
+
+
 def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tuple[int, ...]) -> tuple[Tensor, Tensor]:
     """Posed joint positions and global rotations.
 
@@ -57,23 +89,24 @@ def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tupl
     every optimisation stage, forward and backward).
     """
     parents = tuple(int(p) for p in parents)
-    order, slices, local, inverse = _chain(parents)
-    dev = rest_joints.device
-    idx = lambda seq: torch.tensor(seq, device=dev)  # noqa: E731
-    par = idx([max(parents[j], 0) for j in order])
-    rest = rest_joints.index_select(-2, idx(order))
+    _, slices, _, _ = _chain(parents)
+    order, par, local, inv = _chain_indices(parents, rest_joints.device)
+    identity = order is None  # SMPL's own order is already depth order: nothing to permute
+    rest = rest_joints if identity else permute(rest_joints, -2, order, inv)
     offsets = (rest - rest_joints.index_select(-2, par))[..., None]  # rest bone vectors, depth order
-    R = local_rotmats.index_select(-3, idx(order))
-    s0, e0 = slices[0]
-    G_levels = [R[..., s0:e0, :, :]]
-    P_levels = [rest[..., s0:e0, :].expand(*torch.broadcast_shapes(R.shape[:-3], rest.shape[:-2]), e0 - s0, 3)]
-    for (s, e), loc in zip(slices[1:], local):
-        li = idx(loc)
+    # split, not sliced: the backward of a split is one concatenation, where each slice's backward
+    # would allocate and zero a full-size gradient
+    sizes = [e - s for s, e in slices]
+    R_lv = torch.split(local_rotmats if identity else permute(local_rotmats, -3, order, inv), sizes, dim=-3)
+    off_lv = torch.split(offsets, sizes, dim=-3)
+    G_levels = [R_lv[0]]
+    P_levels = [rest[..., : sizes[0], :].expand(*torch.broadcast_shapes(local_rotmats.shape[:-3], rest.shape[:-2]), sizes[0], 3)]
+    for Rl, off, li in zip(R_lv[1:], off_lv[1:], local):
         Gp = G_levels[-1].index_select(-3, li)
-        P_levels.append(P_levels[-1].index_select(-2, li) + (Gp @ offsets[..., s:e, :, :])[..., 0])
-        G_levels.append(Gp @ R[..., s:e, :, :])
-    inv = idx(inverse)
-    G = torch.cat(G_levels, dim=-3).index_select(-3, inv)
-    P = torch.cat(P_levels, dim=-2).index_select(-2, inv)
+        P_levels.append(P_levels[-1].index_select(-2, li) + (Gp @ off)[..., 0])
+        G_levels.append(Gp @ Rl)
+    G, P = torch.cat(G_levels, dim=-3), torch.cat(P_levels, dim=-2)
+    if not identity:
+        G, P = permute(G, -3, inv, order), permute(P, -2, inv, order)
     batch = torch.broadcast_shapes(G.shape[:-3], P.shape[:-2])
     return G.expand(*batch, *G.shape[-3:]), P

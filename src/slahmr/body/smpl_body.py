@@ -344,13 +344,17 @@ class SMPLBody(BodyModel):
 
     def keypoints(self, root_orient, pose_body, trans, shape, layout: str = "coco17") -> Tensor:
         """Fast path: joints plus the 5 face vertices skinned alone."""
+        return keypoint_layout(self.joints_keypoints(root_orient, pose_body, trans, shape)[1], layout)
+
+    def joints_keypoints(self, root_orient, pose_body, trans, shape) -> tuple[Tensor, Tensor]:
+        """Fast path for both: one FK of ``J(beta)``, the 5 face vertices skinned alone."""
         betas = self._betas(shape)
         R = local_rotmats(root_orient, pose_body)
         rest = self.rest_joints(betas)
         G, X = self._posed(R, rest)
         face = self._skin_subset(self.face_vertex_ids, betas, R, rigid_transforms(G, X, rest))
-        kp = self._coco(face, X) + trans[..., None, :]
-        return keypoint_layout(kp, layout)
+        t = trans[..., None, :]
+        return X + t, self._coco(face, X) + t
 
     def h36m_joints(self, root_orient, pose_body, trans, shape) -> Tensor:
         """The 14 evaluation joints from the H36M regressor on the posed mesh, (...x14x3).

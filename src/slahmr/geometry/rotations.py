@@ -8,14 +8,33 @@ from torch import Tensor
 
 
 def rotvec_to_rotmat(rotvec: Tensor) -> Tensor:
-    """Axis-angle to rotation matrix (Rodrigues; first-order near zero).
+    """Axis-angle to rotation matrix: Rodrigues, ``R = I + a [r]_x + b [r]_x^2`` with
+    ``a = sin t / t``, ``b = (1 - cos t) / t^2``, ``t = |r|``, and their Taylor series for
+    ``t^2 < 1e-4`` (exact to rounding; gradients finite at ``r = 0``).
+
+    Entry by entry on the batch (``[r]_x^2 = r r^T - t^2 I``): elementwise operations only, no
+    masked 3x3 blend (this runs at every evaluation of every optimisation stage).
 
     Args:
         rotvec (...x3 tensor): axis times angle, radians.
     Returns:
         (...x3x3 tensor) rotation matrices.
     """
-    return roma.rotvec_to_rotmat(rotvec)
+    x, y, z = rotvec.unbind(-1)
+    xx, yy, zz = x * x, y * y, z * z
+    t2 = xx + yy + zz
+    small = t2 < 1e-4
+    safe = torch.where(small, torch.ones_like(t2), t2)
+    t = safe.sqrt()
+    a = torch.where(small, 1 - t2 / 6 * (1 - t2 / 20), torch.sin(t) / t)
+    b = torch.where(small, 0.5 - t2 / 24 * (1 - t2 / 30), (1 - torch.cos(t)) / safe)
+    bxy, bxz, byz = b * (x * y), b * (x * z), b * (y * z)
+    ax, ay, az = a * x, a * y, a * z
+    R = torch.stack(
+        [1 - b * (yy + zz), bxy - az, bxz + ay, bxy + az, 1 - b * (xx + zz), byz - ax, bxz - ay, byz + ax, 1 - b * (xx + yy)],
+        dim=-1,
+    )
+    return R.unflatten(-1, (3, 3))
 
 
 def rotmat_to_rotvec(R: Tensor) -> Tensor:

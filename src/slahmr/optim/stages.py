@@ -137,10 +137,10 @@ def stage2_terms(
     """
     mask = chunk.mask
     pose = prior.decode(z)
-    out = body(root, pose, trans, shape[:, None], keypoints=True)
+    joints, keypoints = body.joints_keypoints(root, pose, trans, shape[:, None])  # the fast path: no mesh
     return {
-        "joints2d": losses.reprojection(out.keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
-        "joints3d_smooth": losses.joint_smoothness(out.joints, mask),
+        "joints2d": losses.reprojection(keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
+        "joints3d_smooth": losses.joint_smoothness(joints, mask),
         "pose_prior": losses.masked_sum(prior.energy(z), mask),
         "shape_prior": losses.shape_prior(body.shape_prior(shape), chunk.T),
     }

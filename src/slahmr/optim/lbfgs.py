@@ -1,9 +1,16 @@
 """The outer loop of a stage: L-BFGS steps with loss logging, divergence guard and early stop.
 
-One *step* is one ``torch.optim.LBFGS.step(closure)`` (official: lr 1, max_iter 20, strong-Wolfe
-line search, so up to ~25 loss evaluations per step). After every step the loss and parameters
-are checked: a non-finite value restores the last good parameters, stops the stage and records the
-flag -- NaNs never reach an artifact.
+One *step* is one :meth:`LBFGS.step` (official: lr 1, max_iter 20, strong-Wolfe line search, so
+up to 25 loss evaluations per step). After every step the loss and parameters are checked: a
+non-finite value restores the last good parameters, stops the stage and records the flag -- NaNs
+never reach an artifact.
+
+:class:`LBFGS` is ``torch.optim.LBFGS`` (the official optimiser: same iterations, stopping tests,
+first step and torch's own strong-Wolfe line search) with the inverse-Hessian product in the
+compact matrix form of Byrd, Nocedal & Schnabel (1994) instead of the two-loop recursion: the
+history lives in one ``(2m, n)`` matrix, and each iteration makes three matrix-vector products
+with it instead of ``4m`` vector operations (with m = 100 the two-loop recursion was a fifth of
+stage 2's time). The two are equal in exact arithmetic.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
+from torch.optim.lbfgs import _strong_wolfe
 
 from .._util import progress
 
@@ -51,6 +59,151 @@ def weighted_total(terms: Mapping[str, Tensor], weights: Mapping[str, float]) ->
     return total
 
 
+class LBFGS:
+    """L-BFGS over a list of tensors, ``torch.optim.LBFGS``'s algorithm with ``line_search_fn =
+    "strong_wolfe"`` (see the module docstring); the memory persists across :meth:`step` calls
+    until :meth:`reset`.
+
+    The product ``H g`` with ``H`` the L-BFGS inverse Hessian of the ``k <= m`` pairs
+    ``S = [s_1..s_k]``, ``Y = [y_1..y_k]`` and ``H_0 = gamma I`` (``gamma = s_k.y_k / y_k.y_k``):
+    with ``a = S^T g``, ``b = Y^T g``, ``R = triu(S^T Y)``, ``D = diag(S^T Y)``,
+    ``u = R^-1 a`` and ``p = R^-T ((D + gamma Y^T Y) u - gamma b)``: ``H g = gamma g + S p - gamma Y u``.
+    The small matrices are kept (float64) and updated by one product with the history per new pair.
+    """
+
+    def __init__(self, params: list[Tensor], lr: float = 1.0, max_iter: int = 20, max_eval: int | None = None,
+                 tolerance_grad: float = 1e-7, tolerance_change: float = 1e-9, history_size: int = 100):
+        self.params = list(params)
+        self.lr, self.max_iter = float(lr), int(max_iter)
+        self.max_eval = int(max_eval) if max_eval is not None else self.max_iter * 5 // 4
+        self.tolerance_grad, self.tolerance_change, self.m = float(tolerance_grad), float(tolerance_change), int(history_size)
+        self.numel = sum(p.numel() for p in self.params)
+        ref = self.params[0]
+        self.W = torch.zeros(2 * self.m, self.numel, dtype=ref.dtype, device=ref.device)  # rows: s (slots), y (slots)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the memory (the objective changed)."""
+        self.W.zero_()
+        self.slots: list[int] = []  # history slots, oldest first
+        self.SY = torch.zeros(0, 0, dtype=torch.float64)  # s_i . y_j, chronological (upper triangle used)
+        self.YY = torch.zeros(0, 0, dtype=torch.float64)
+        self.gamma = 1.0
+        self.n_iter = 0
+        self.d: Tensor | None = None
+        self.t = 0.0
+        self.prev_grad: Tensor | None = None
+
+    # -- flat views of the parameters
+    def _grad(self) -> Tensor:
+        return torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1) for p in self.params])
+
+    def _x(self) -> Tensor:
+        return torch.cat([p.detach().reshape(-1) for p in self.params])
+
+    @torch.no_grad()
+    def _set(self, x: Tensor) -> None:
+        off = 0
+        for p in self.params:
+            n = p.numel()
+            p.copy_(x[off : off + n].view_as(p))
+            off += n
+
+    # -- memory
+    def _push(self, s: Tensor, y: Tensor, ys: float) -> None:
+        if len(self.slots) == self.m:  # drop the oldest pair
+            free = self.slots.pop(0)
+            self.SY, self.YY = self.SY[1:, 1:], self.YY[1:, 1:]
+        else:
+            free = len(self.slots)
+        self.W[free] = s
+        self.W[self.m + free] = y
+        self.slots.append(free)
+        idx = torch.tensor(self.slots)
+        wy = (self.W @ y).to(torch.float64)
+        sy, yy = wy[: self.m][idx], wy[self.m :][idx]  # s_i . y_new, y_i . y_new (incl. the new pair)
+        k = len(self.slots)
+        SY = torch.zeros(k, k, dtype=torch.float64)
+        SY[:-1, :-1] = self.SY
+        SY[:, -1] = sy
+        SY[-1, -1] = ys
+        YY = torch.zeros(k, k, dtype=torch.float64)
+        YY[:-1, :-1] = self.YY
+        YY[:, -1] = yy
+        YY[-1, :] = yy
+        self.SY, self.YY = SY, YY
+        self.gamma = ys / float(yy[-1])
+
+    def _direction(self, g: Tensor) -> Tensor:
+        """``-H g``."""
+        if not self.slots:
+            return -g
+        idx = torch.tensor(self.slots)
+        wg = (self.W @ g).to(torch.float64)
+        a, b = wg[: self.m][idx], wg[self.m :][idx]
+        R = torch.triu(self.SY)
+        u = torch.linalg.solve_triangular(R, a[:, None], upper=True)[:, 0]
+        rhs = torch.diagonal(self.SY) * u + self.gamma * (self.YY @ u) - self.gamma * b
+        p = torch.linalg.solve_triangular(R.T, rhs[:, None], upper=False)[:, 0]
+        c = torch.zeros(2 * self.m, dtype=torch.float64)
+        c[idx] = p
+        c[self.m + idx] = -self.gamma * u
+        return -(self.gamma * g + c.to(g.dtype) @ self.W)
+
+    @torch.no_grad()
+    def step(self, closure: Callable[[], Tensor]) -> float:
+        """Up to ``max_iter`` iterations (``max_eval`` evaluations); returns the first loss."""
+        with torch.enable_grad():
+            loss = float(closure().detach())
+        evals = 1
+        g = self._grad()
+        first_loss = loss
+        if g.abs().max() <= self.tolerance_grad:
+            return first_loss
+        it = 0
+        while it < self.max_iter:
+            it += 1
+            self.n_iter += 1
+            if self.n_iter == 1:
+                d = -g
+            else:
+                y = g - self.prev_grad
+                s = self.d * self.t
+                ys = float(y @ s)
+                if ys > 1e-10:
+                    self._push(s, y, ys)
+                d = self._direction(g)
+            self.prev_grad = g.clone()
+            prev_loss = loss
+            t = min(1.0, 1.0 / float(g.abs().sum())) * self.lr if self.n_iter == 1 else self.lr
+            gtd = float(g @ d)
+            if gtd > -self.tolerance_change:
+                break
+            x0 = self._x()
+
+            def obj(x: Tensor, step: float, direction: Tensor) -> tuple[float, Tensor]:
+                self._set(x + step * direction)
+                with torch.enable_grad():
+                    value = float(closure().detach())
+                grad = self._grad()
+                self._set(x)
+                return value, grad
+
+            loss, g, t, ls_evals = _strong_wolfe(obj, x0, t, d, loss, g, gtd)
+            self._set(x0 + t * d)
+            self.d, self.t = d, float(t)
+            evals += ls_evals
+            if it == self.max_iter or evals >= self.max_eval:
+                break
+            if g.abs().max() <= self.tolerance_grad:
+                break
+            if (d * t).abs().max() <= self.tolerance_change:
+                break
+            if abs(loss - prev_loss) < self.tolerance_change:
+                break
+        return first_loss
+
+
 def _finite(params: list[Tensor]) -> bool:
     return all(torch.isfinite(p).all() for p in params)
 
@@ -83,16 +236,14 @@ def run_lbfgs(
     """
     run = RunLog()
     t0 = time.perf_counter()
-    opt = torch.optim.LBFGS(
-        params, lr=lr, max_iter=max_iter, history_size=history_size, line_search_fn="strong_wolfe",
-        tolerance_change=tolerance_change,
-    )
+    opt = LBFGS(params, lr=lr, max_iter=max_iter, history_size=history_size, tolerance_change=tolerance_change)
     last_terms: dict[str, Tensor] = {}
 
     bad = {"seen": False}
 
     def closure():
-        opt.zero_grad(set_to_none=True)
+        for p in params:
+            p.grad = None
         terms = terms_fn()
         total = weighted_total(terms, weights)
         if torch.isfinite(total):
@@ -115,7 +266,7 @@ def run_lbfgs(
     saved = [p.detach().clone() for p in params]
     for step in progress(range(n_steps), desc=desc, total=n_steps, unit="step"):
         if before_step is not None and before_step(step):
-            opt.state.clear()
+            opt.reset()
             saved = [p.detach().clone() for p in params]
         bad["seen"] = False
         try:

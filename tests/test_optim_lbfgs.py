@@ -47,6 +47,10 @@ def test_direction_equals_two_loop_recursion_also_when_the_memory_wraps():
         ref = two_loop(g, pairs[-m:])
         assert len(opt.slots) == min(m, k)
         assert torch.allclose(opt._direction(g), ref, rtol=1e-10, atol=1e-12)
+        # the step's fused path: the new pair stored and the gradient's products made in one pass
+        s, y = random_pairs(n, 1, gen)[0]
+        wg = opt._push(s, y, float(s @ y), g)
+        assert torch.allclose(opt._direction(g, wg), two_loop(g, (pairs + [(s, y)])[-m:]), rtol=1e-10, atol=1e-12)
     opt.reset()
     assert torch.equal(opt._direction(g), -g)  # no memory: steepest descent
 

@@ -8,8 +8,8 @@ never reach an artifact.
 :class:`LBFGS` is ``torch.optim.LBFGS`` (the official optimiser: same iterations, stopping tests,
 first step and torch's own strong-Wolfe line search) with the inverse-Hessian product in the
 compact matrix form of Byrd, Nocedal & Schnabel (1994) instead of the two-loop recursion: the
-history lives in one ``(2m, n)`` matrix, and each iteration makes three matrix-vector products
-with it instead of ``4m`` vector operations (with m = 100 the two-loop recursion was a fifth of
+history lives in one ``(2m, n)`` matrix, and each iteration reads it twice (one product with
+the new pair and the gradient together, one for the direction) instead of ``4m`` vector operations (with m = 100 the two-loop recursion was a fifth of
 stage 2's time). The two are equal in exact arithmetic.
 """
 
@@ -79,7 +79,7 @@ class LBFGS:
         self.tolerance_grad, self.tolerance_change, self.m = float(tolerance_grad), float(tolerance_change), int(history_size)
         self.numel = sum(p.numel() for p in self.params)
         ref = self.params[0]
-        self.W = torch.zeros(2 * self.m, self.numel, dtype=ref.dtype, device=ref.device)  # rows: s (slots), y (slots)
+        self.W = torch.zeros(2 * self.m, self.numel, dtype=ref.dtype, device=ref.device)  # the pairs (see _push)
         self.reset()
 
     def reset(self) -> None:
@@ -109,46 +109,58 @@ class LBFGS:
             p.copy_(x[off : off + n].view_as(p))
             off += n
 
-    # -- memory
-    def _push(self, s: Tensor, y: Tensor, ys: float) -> None:
+    # -- memory: pair i in slot k is rows 2k (s) and 2k + 1 (y) of W; slots fill 0, 1, ... and are
+    # then reused oldest first, so before the memory wraps only its first rows are read
+    def _rows(self) -> Tensor:
+        return self.W[: 2 * (max(self.slots) + 1)]
+
+    def _push(self, s: Tensor, y: Tensor, ys: float, g: Tensor | None = None) -> Tensor | None:
+        """Store the pair ``(s, y)`` (``ys = s.y``); with ``g`` also return the products of every
+        stored vector with ``g`` (one pass over the memory gives both)."""
         if len(self.slots) == self.m:  # drop the oldest pair
             free = self.slots.pop(0)
             self.SY, self.YY = self.SY[1:, 1:], self.YY[1:, 1:]
         else:
             free = len(self.slots)
-        self.W[free] = s
-        self.W[self.m + free] = y
+        self.W[2 * free] = s
+        self.W[2 * free + 1] = y
         self.slots.append(free)
-        idx = torch.tensor(self.slots)
-        wy = (self.W @ y).to(torch.float64)
-        sy, yy = wy[: self.m][idx], wy[self.m :][idx]  # s_i . y_new, y_i . y_new (incl. the new pair)
+        rows = self._rows()
+        if g is None:
+            wy, wg = rows @ y, None
+        else:
+            wy, wg = torch.stack([y, g]) @ rows.T  # (2, n) @ (n, rows): one pass (BLAS reads rows once)
+        wy64 = wy.to(torch.float64).view(-1, 2)[self.slots]  # (k, 2): s_i . y_new, y_i . y_new
         k = len(self.slots)
         SY = torch.zeros(k, k, dtype=torch.float64)
         SY[:-1, :-1] = self.SY
-        SY[:, -1] = sy
+        SY[:, -1] = wy64[:, 0]
         SY[-1, -1] = ys
         YY = torch.zeros(k, k, dtype=torch.float64)
         YY[:-1, :-1] = self.YY
-        YY[:, -1] = yy
-        YY[-1, :] = yy
+        YY[:, -1] = wy64[:, 1]
+        YY[-1, :] = wy64[:, 1]
         self.SY, self.YY = SY, YY
-        self.gamma = ys / float(yy[-1])
+        self.gamma = ys / float(wy64[-1, 1])
+        return wg
 
-    def _direction(self, g: Tensor) -> Tensor:
-        """``-H g``."""
+    def _direction(self, g: Tensor, wg: Tensor | None = None) -> Tensor:
+        """``-H g``; ``wg``: the memory's products with ``g`` if already made (:meth:`_push`)."""
         if not self.slots:
             return -g
-        idx = torch.tensor(self.slots)
-        wg = (self.W @ g).to(torch.float64)
-        a, b = wg[: self.m][idx], wg[self.m :][idx]
+        rows = self._rows()
+        if wg is None:
+            wg = rows @ g
+        ab = wg.to(torch.float64).view(-1, 2)[self.slots]
+        a, b = ab[:, 0], ab[:, 1]
         R = torch.triu(self.SY)
         u = torch.linalg.solve_triangular(R, a[:, None], upper=True)[:, 0]
         rhs = torch.diagonal(self.SY) * u + self.gamma * (self.YY @ u) - self.gamma * b
         p = torch.linalg.solve_triangular(R.T, rhs[:, None], upper=False)[:, 0]
-        c = torch.zeros(2 * self.m, dtype=torch.float64)
-        c[idx] = p
-        c[self.m + idx] = -self.gamma * u
-        return -(self.gamma * g + c.to(g.dtype) @ self.W)
+        c = torch.zeros(rows.shape[0] // 2, 2, dtype=torch.float64)
+        c[self.slots, 0] = p
+        c[self.slots, 1] = -self.gamma * u
+        return -(self.gamma * g + c.view(-1).to(g.dtype) @ rows)
 
     @torch.no_grad()
     def step(self, closure: Callable[[], Tensor]) -> float:
@@ -170,9 +182,8 @@ class LBFGS:
                 y = g - self.prev_grad
                 s = self.d * self.t
                 ys = float(y @ s)
-                if ys > 1e-10:
-                    self._push(s, y, ys)
-                d = self._direction(g)
+                wg = self._push(s, y, ys, g) if ys > 1e-10 else None
+                d = self._direction(g, wg)
             self.prev_grad = g.clone()
             prev_loss = loss
             t = min(1.0, 1.0 / float(g.abs().sum())) * self.lr if self.n_iter == 1 else self.lr

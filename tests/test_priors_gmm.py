@@ -116,3 +116,15 @@ def test_fit_is_seeded_and_saves(tmp_path):
     torch.testing.assert_close(back.log_prob(torch.tensor(X)), a.log_prob(torch.tensor(X)))
     with pytest.raises(ValueError, match="N >= 3"):
         fit_gmm(X[:2], 3)
+
+
+def test_log_prob_is_the_logsumexp_of_the_components_with_an_exact_gradient():
+    """log_prob is one fused operation with its own backward: values and gradients checked."""
+    g = torch.Generator().manual_seed(3)
+    K, D = 3, 5
+    A = torch.randn(K, D, D, generator=g, dtype=torch.float64)
+    gmm = GaussianMixture(torch.tensor([0.2, 0.3, 0.5]), torch.randn(K, D, generator=g, dtype=torch.float64), A @ A.transpose(1, 2) + 0.5 * torch.eye(D))
+    x = torch.randn(2, 4, D, generator=g, dtype=torch.float64, requires_grad=True)
+    torch.testing.assert_close(gmm.log_prob(x), torch.logsumexp(gmm.component_log_prob(x), -1), rtol=1e-12, atol=1e-12)
+    assert gmm.log_prob(x).shape == (2, 4)
+    assert torch.autograd.gradcheck(lambda a: gmm.log_prob(a), (x,))

@@ -97,8 +97,17 @@ class GaussianMixture(nn.Module):
         return self.log_norm.to(dtype) - 0.5 * (y * y).sum(-1)
 
     def log_prob(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
-        """``log p(x)`` (logsumexp over components), computed in ``dtype``. (..., D) -> (...)."""
-        return torch.logsumexp(self.component_log_prob(x, dtype), dim=-1)
+        """``log p(x)`` (logsumexp over components), computed in ``dtype``. (..., D) -> (...).
+
+        One fused operation with its own backward, ``d log p / dx = -sum_k r_k y_k U_k^T`` (``r``
+        the responsibilities, ``y_k`` the whitened residuals): the stages evaluate the pose prior
+        at every step, and autograd's generic backward of the residual products was most of its cost.
+        """
+        if x.shape[-1] != self.dim:
+            raise ValueError(f"expected (..., {self.dim}) inputs, got {tuple(x.shape)}")
+        U = self.prec_chol_cat.to(dtype)
+        lp = _MixtureLogProb.apply(x.to(dtype).reshape(-1, self.dim), U, self.means_prec.to(dtype).reshape(-1), self.log_norm.to(dtype))
+        return lp.reshape(x.shape[:-1])
 
     def neg_log_prob(self, x: Tensor) -> Tensor:
         """``-log p(x)``, float64, differentiable in ``x``. (..., D) -> (...)."""
@@ -107,6 +116,27 @@ class GaussianMixture(nn.Module):
     def arrays(self) -> dict[str, np.ndarray]:
         """``{"weights", "means", "covariances"}`` as float64 NumPy arrays (the file's keys)."""
         return {k: getattr(self, k).detach().cpu().numpy() for k in ("weights", "means", "covariances")}
+
+
+class _MixtureLogProb(torch.autograd.Function):
+    """``log sum_k exp(log_norm_k - |x U_k - mu_k U_k|^2 / 2)`` for rows ``x`` (N, D); the gradient
+    flows to ``x`` only (the mixture's buffers are constants)."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, U: Tensor, bias: Tensor, log_norm: Tensor) -> Tensor:
+        K = log_norm.shape[0]
+        y = torch.addmm(bias.neg(), x, U).view(x.shape[0], K, -1)  # whitened residuals (N, K, D)
+        comp = log_norm - 0.5 * (y * y).sum(-1)  # (N, K)
+        lp = torch.logsumexp(comp, dim=-1)
+        ctx.save_for_backward(y, comp, lp, U)
+        return lp
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        y, comp, lp, U = ctx.saved_tensors
+        r = torch.exp(comp - lp[:, None])  # responsibilities (N, K)
+        gy = (y * (-grad[:, None] * r)[..., None]).view(y.shape[0], -1)
+        return gy @ U.T, None, None, None
 
 
 def save_gmm(path: str | Path, gmm: GaussianMixture, meta: Mapping[str, Any], extra: Mapping[str, np.ndarray] | None = None) -> Path:

@@ -29,7 +29,7 @@ import torch
 from torch import Tensor
 
 from .. import InputError
-from ..body.skeleton import CONTACT_JOINTS
+from ..body.skeleton import CONTACT_JOINTS, SMPL_JOINTS
 from .state import MotionState, build_states, canonicalize, transform_state
 
 log = logging.getLogger(__name__)
@@ -129,6 +129,49 @@ def _clip(arrays: dict[str, np.ndarray], row: dict[str, Any], store: str, model,
         name=str(row["name"]), source_set=str(row["source_set"]), store=store, licence=str(row["licence"]),
         content=str(row["content"]), style=str(row["style"]), states=states, contacts=contacts, rest_joints=rest,
         pose_body=np.asarray(arrays["pose_body"], dtype=np.float64), extra={"shape": np.asarray(arrays["shape"])},
+    )  # fmt: skip
+
+
+def _lr_swap(names: Sequence[str]) -> list[int]:
+    """For each joint, the index of its left/right counterpart (itself for centre joints)."""
+    other = [n.replace("left", "\0").replace("right", "left").replace("\0", "right") for n in names]
+    return [list(names).index(o) for o in other]
+
+
+MIRROR_SUFFIX = "~mirror"
+_SWAP22 = _lr_swap(SMPL_JOINTS)
+_SWAP21 = [j - 1 for j in _SWAP22[1:]]
+_SWAP_CONTACTS = [list(CONTACT_JOINTS).index(_SWAP22[j]) for j in CONTACT_JOINTS]
+_M = torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64)  # reflection x -> -x
+
+
+def mirror_clip(clip: Clip, fps: float) -> Clip:
+    """The clip reflected left-right (data augmentation of the motion prior's training set).
+
+    The reflection ``M = diag(-1, 1, 1)`` flips the world's x axis; SMPL's body frame has its
+    left-right axis on x too, so every rotation becomes ``M R M`` (the root: world and body
+    reflections) and every joint takes its left/right counterpart's value: joints
+    ``M p_swap(j)``, body rotations ``M R_swap(j) M``, contacts swapped. The translation keeps
+    the root joint on the reflected root joint, ``trans' = M (trans + J0) - J0``. Velocities are
+    rebuilt from the reflected sequence (:func:`build_states`), as for any clip. Valid for a
+    left-right symmetric body (anny's and SMPL's rest skeletons are); the clip's rest joints are
+    reflected the same way. Its name gets ``MIRROR_SUFFIX``.
+    """
+    st = clip.states
+    M = _M.to(st.trans.dtype)
+    J0 = clip.rest_joints[0].to(st.trans.dtype)
+    refl = lambda R: R * M[:, None] * M[None, :]  # noqa: E731  (M R M for the diagonal M)
+    trans = (st.trans + J0) * M - J0
+    root = refl(st.root_orient)
+    pose = refl(st.pose_body[..., _SWAP21, :, :])
+    joints = st.joints[..., _SWAP22, :] * M
+    rest = clip.rest_joints[_SWAP22] * M.to(clip.rest_joints.dtype)
+    aa = clip.pose_body[:, _SWAP21] * np.array([1.0, -1.0, -1.0])  # M R(w) M = R(-M w)
+    return Clip(
+        name=clip.name + MIRROR_SUFFIX, source_set=clip.source_set, store=clip.store, licence=clip.licence,
+        content=clip.content, style=clip.style, states=build_states(trans, root, pose, joints, fps=fps),
+        contacts=clip.contacts[:, _SWAP_CONTACTS], rest_joints=rest, pose_body=aa,
+        extra={**clip.extra, "mirror_of": clip.name},
     )  # fmt: skip
 
 

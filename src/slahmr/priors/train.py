@@ -57,6 +57,7 @@ from .data import (
     data_digest,
     init_state_samples,
     load_clip_sets,
+    mirror_clip,
     split_clips,
 )
 from .humor import NUM_CONTACTS, OUTPUT_DIM, HumorModel, apply_delta, canonical_step, save_humor
@@ -560,6 +561,8 @@ def train_priors(
     train_names, val_names = split_clips(cs.names(), params["validation"])
     by_name = {c.name: c for c in cs.clips}
     train, val = [by_name[n] for n in train_names], [by_name[n] for n in val_names]
+    if params.get("mirror"):
+        train = train + [mirror_clip(c, cs.fps) for c in train]
     log.info("train-prior: %d training clips (%d frames), %d validation clips (%d frames)", len(train), sum(c.frames for c in train), len(val), sum(c.frames for c in val))
     lic = licence_record(cs, cs.clips)
     common = {
@@ -574,7 +577,8 @@ def train_priors(
         "data_digest": data_digest(cs.clips),
         "stores": cs.stores,
         "split": {"rule": list(params["validation"]), "train": train_names, "validation": val_names,
-                  "train_frames": sum(c.frames for c in train), "validation_frames": sum(c.frames for c in val)},
+                  "train_frames": sum(c.frames for c in train), "validation_frames": sum(c.frames for c in val),
+                  "mirrored_training_clips": bool(params.get("mirror"))},
         "slahmr_version": __version__,
     }  # fmt: skip
     tr = build_transitions(train, exact_heading=True)
@@ -609,7 +613,7 @@ def train_priors(
 
 
 def _recipe(p: Mapping[str, Any]) -> dict[str, Any]:
-    keys = ("epochs", "batch_size", "window", "lr", "optimizer", "lr_milestones", "lr_decay", "kl_anneal", "sched_sampling", "loss_weights", "balance_terms", "select", "standardize")
+    keys = ("epochs", "mirror", "batch_size", "window", "lr", "optimizer", "lr_milestones", "lr_decay", "kl_anneal", "sched_sampling", "loss_weights", "balance_terms", "select", "standardize")
     return {k: p[k] for k in keys}
 
 

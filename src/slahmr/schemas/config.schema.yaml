@@ -748,6 +748,10 @@ $defs:
         minItems: 1
         default: ["dataset-1_*_happy_*", "dataset-2_*_006", "131_01"]
         description: "held-out clips: names matching any of these fnmatch patterns (whole clips; the rest train)"
+      mirror:
+        type: boolean
+        default: false
+        description: "add every training clip reflected left-right (doubles the training data; validation clips are not mirrored)"
       width:
         type: integer
         minimum: 64

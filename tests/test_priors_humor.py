@@ -402,7 +402,7 @@ def test_fast_rollout_matches_the_step_by_step_reference(canon):
 
 
 def test_fast_rodrigues_matches_geometry():
-    from slahmr.priors.humor import rotvec_to_rotmat_flat
+    from slahmr.geometry.rotations import rotvec_to_rotmat_flat
 
     v = torch.cat([torch.randn(50, 3, dtype=torch.float64) * 2, torch.tensor([[0.0, 0, 0], [1e-6, 0, 0], [0, 3e-5, 1e-5]], dtype=torch.float64)])
     close(rotvec_to_rotmat_flat(v).reshape(-1, 3, 3), rotvec_to_rotmat(v), 1e-12)

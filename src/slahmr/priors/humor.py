@@ -30,6 +30,7 @@ from torch import Tensor, nn
 
 from .. import InputError
 from ..body.skeleton import CONTACT_JOINTS, NUM_BODY_JOINTS, NUM_JOINTS
+from ..geometry.rotations import rotvec_to_rotmat_flat
 from . import _io
 from .state import (
     PACKED,
@@ -397,30 +398,6 @@ def _delta_tables() -> dict[str, Tensor]:
 
 
 _DELTA = _delta_tables()
-# K(v) = v @ _SKEW (row-major 3x3 cross-product matrix)
-_SKEW = torch.zeros(3, 9)
-_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1.0, 1.0, 1.0, -1.0, -1.0, 1.0
-_EYE9 = torch.eye(3).reshape(9)
-
-
-def rotvec_to_rotmat_flat(v: Tensor) -> Tensor:
-    """Rodrigues in few tensor ops, row-major: (..., 3) -> (..., 9).
-
-    ``R = cos t I + (sin t / t) [v]x + ((1 - cos t) / t^2) v v^T`` with Taylor coefficients below
-    t = 1e-4 (exact to rounding, finite gradients at 0). Used in the rollout's inner loop, where
-    the op count, not the arithmetic, sets the speed.
-    """
-    t2 = (v * v).sum(-1, keepdim=True)
-    small = t2 < 1e-8
-    t2s = torch.where(small, 1.0, t2)
-    t = torch.sqrt(t2s)
-    cos = torch.where(small, 1 - 0.5 * t2, torch.cos(t))
-    a = torch.where(small, 1 - t2 / 6, torch.sin(t) / t)
-    b = torch.where(small, 0.5 - t2 / 24, (1 - torch.cos(t)) / t2s)
-    outer = (v[..., :, None] * v[..., None, :]).flatten(-2)
-    return cos * _EYE9.to(v) + a * (v @ _SKEW.to(v)) + b * outer
-
-
 def apply_delta(x_prev: Tensor, out: Tensor) -> tuple[Tensor, Tensor]:
     """Add the decoder's residuals to packed states: rotations ``dR @ R``, everything else ``+``.
 

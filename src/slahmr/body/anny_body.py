@@ -83,7 +83,7 @@ assert [_J[f"{s}_{j}"] for j in ("shoulder", "elbow", "wrist") for s in ("left",
 # joints whose A-pose -> T-pose correction is not the identity (L/R shoulders, elbows, wrists:
 # the last six SMPL body joints), and their parents (L/R collars, shoulders, elbows)
 ARM_JOINTS = slice(16, 22)
-_ARM_PARENTS = list(SMPL_PARENTS[16:22])
+_ARM_PARENTS = list(SMPL_PARENTS[ARM_JOINTS])
 
 
 def bone_segments(bone_labels: list[str], bone_parents: list[int]) -> list[int]:
@@ -163,18 +163,21 @@ def apose_local_rotmats(R: Tensor, A: Tensor) -> Tensor:
     Returns:
         (...x22x3x3) local rotations to pose anny's A-pose rest with.
     """
-    arm = A[..., ARM_JOINTS, :, :]
     Ap = A[..., _ARM_PARENTS, :, :]
-    R_rest, R_arm = torch.split(R, [ARM_JOINTS.start, NUM_JOINTS - ARM_JOINTS.start], dim=-3)
-    L = Ap.transpose(-1, -2) @ R_arm @ arm
-    return torch.cat([R_rest.expand(*L.shape[:-3], -1, 3, 3), L], dim=-3)
+    return _on_arms(R, lambda R_arm: Ap.transpose(-1, -2) @ R_arm @ A[..., ARM_JOINTS, :, :])
 
 
 def apply_arm_corrections(G: Tensor, A: Tensor) -> Tensor:
     """``G_j A_j`` for every joint (...x22x3x3), multiplying only the arm joints (``A = I`` elsewhere)."""
-    G_rest, G_arm = torch.split(G, [ARM_JOINTS.start, NUM_JOINTS - ARM_JOINTS.start], dim=-3)
-    GA = G_arm @ A[..., ARM_JOINTS, :, :]
-    return torch.cat([G_rest.expand(*GA.shape[:-3], -1, 3, 3), GA], dim=-3)
+    return _on_arms(G, lambda G_arm: G_arm @ A[..., ARM_JOINTS, :, :])
+
+
+def _on_arms(M: Tensor, fn) -> Tensor:
+    """Per-joint matrices (...x22x3x3) with ``fn`` applied to the arm joints only (split, not
+    sliced, so the backward concatenates instead of zero-filling); the rest broadcast along."""
+    rest, arm = torch.split(M, [ARM_JOINTS.start, NUM_JOINTS - ARM_JOINTS.start], dim=-3)
+    arm = fn(arm)
+    return torch.cat([rest.expand(*arm.shape[:-3], -1, 3, 3), arm], dim=-3)
 
 
 def phenotype_tables(mask: Tensor, extrapolate: bool = False) -> dict[str, Tensor]:

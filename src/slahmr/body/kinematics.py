@@ -61,16 +61,19 @@ def permute(x: Tensor, dim: int, perm: Tensor, inv: Tensor) -> Tensor:
 
 
 @functools.cache
-def _chain_indices(parents: tuple[int, ...], device: torch.device) -> tuple[Tensor | None, Tensor, tuple[Tensor, ...], Tensor | None]:
+def _chain_indices(parents: tuple[int, ...], device: torch.device) -> tuple[list[int], Tensor | None, Tensor, tuple[Tensor, ...], Tensor | None]:
     """:func:`_chain` as index tensors on ``device`` (made once: this is called at every evaluation):
-    depth order, each joint's parent (root: itself), the per-level parent positions, the inverse
-    permutation; the two permutations are None when the joints are already in depth order."""
-    order, _, local, inverse = _chain(parents)
+    the number of joints per level, depth order, each joint's parent (root: itself), the
+    per-level parent positions, the inverse permutation; the two permutations are None when the
+    joints are already in depth order."""
+    order, slices, local, inverse = _chain(parents)
+    sizes = [e - s for s, e in slices]
     idx = lambda seq: torch.tensor(seq, device=device)  # noqa: E731
     par = idx([max(parents[j], 0) for j in order])
+    local_t = tuple(idx(loc) for loc in local)
     if order == tuple(range(len(parents))):
-        return None, par, tuple(idx(loc) for loc in local), None
-    return idx(order), par, tuple(idx(loc) for loc in local), idx(inverse)
+        return sizes, None, par, local_t, None
+    return sizes, idx(order), par, local_t, idx(inverse)
 
 
 def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tuple[int, ...]) -> tuple[Tensor, Tensor]:
@@ -89,14 +92,12 @@ def forward_kinematics(local_rotmats: Tensor, rest_joints: Tensor, parents: tupl
     every optimisation stage, forward and backward).
     """
     parents = tuple(int(p) for p in parents)
-    _, slices, _, _ = _chain(parents)
-    order, par, local, inv = _chain_indices(parents, rest_joints.device)
+    sizes, order, par, local, inv = _chain_indices(parents, rest_joints.device)
     identity = order is None  # SMPL's own order is already depth order: nothing to permute
     rest = rest_joints if identity else permute(rest_joints, -2, order, inv)
     offsets = (rest - rest_joints.index_select(-2, par))[..., None]  # rest bone vectors, depth order
     # split, not sliced: the backward of a split is one concatenation, where each slice's backward
     # would allocate and zero a full-size gradient
-    sizes = [e - s for s, e in slices]
     R_lv = torch.split(local_rotmats if identity else permute(local_rotmats, -3, order, inv), sizes, dim=-3)
     off_lv = torch.split(offsets, sizes, dim=-3)
     G_levels = [R_lv[0]]

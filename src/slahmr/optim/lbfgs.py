@@ -8,9 +8,10 @@ never reach an artifact.
 :class:`LBFGS` is ``torch.optim.LBFGS`` (the official optimiser: same iterations, stopping tests,
 first step and torch's own strong-Wolfe line search) with the inverse-Hessian product in the
 compact matrix form of Byrd, Nocedal & Schnabel (1994) instead of the two-loop recursion: the
-history lives in one ``(2m, n)`` matrix, and each iteration reads it twice (one product with
-the new pair and the gradient together, one for the direction) instead of ``4m`` vector operations (with m = 100 the two-loop recursion was a fifth of
-stage 2's time). The two are equal in exact arithmetic.
+history lives in one ``(2m, n)`` matrix, and each iteration reads it twice (one product with the
+new pair and the gradient together, one for the direction) instead of ``4m`` vector operations
+(with m = 100 the two-loop recursion was a fifth of stage 2's time). The two are equal in exact
+arithmetic.
 """
 
 from __future__ import annotations

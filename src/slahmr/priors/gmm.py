@@ -84,14 +84,17 @@ class GaussianMixture(nn.Module):
     def dim(self) -> int:
         return self.means.shape[1]
 
+    def _check_dim(self, x: Tensor) -> None:
+        if x.shape[-1] != self.dim:
+            raise ValueError(f"expected (..., {self.dim}) inputs, got {tuple(x.shape)}")
+
     def component_log_prob(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
         """``log w_k + log N(x; mu_k, Sigma_k)`` per component. (..., D) -> (..., K).
 
         Computed in ``dtype`` (default float64, also if the module was cast with ``.to``); one
         matrix product ``x [U_1 ... U_K]`` gives every component's whitened residual.
         """
-        if x.shape[-1] != self.dim:
-            raise ValueError(f"expected (..., {self.dim}) inputs, got {tuple(x.shape)}")
+        self._check_dim(x)
         K, D = self.means.shape
         y = (x.to(dtype) @ self.prec_chol_cat.to(dtype)).reshape(*x.shape[:-1], K, D) - self.means_prec.to(dtype)
         return self.log_norm.to(dtype) - 0.5 * (y * y).sum(-1)
@@ -103,8 +106,7 @@ class GaussianMixture(nn.Module):
         the responsibilities, ``y_k`` the whitened residuals): the stages evaluate the pose prior
         at every step, and autograd's generic backward of the residual products was most of its cost.
         """
-        if x.shape[-1] != self.dim:
-            raise ValueError(f"expected (..., {self.dim}) inputs, got {tuple(x.shape)}")
+        self._check_dim(x)
         U = self.prec_chol_cat.to(dtype)
         lp = _MixtureLogProb.apply(x.to(dtype).reshape(-1, self.dim), U, self.means_prec.to(dtype).reshape(-1), self.log_norm.to(dtype))
         return lp.reshape(x.shape[:-1])

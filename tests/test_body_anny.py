@@ -111,6 +111,12 @@ def test_phenotype_coefficients_match_anny(anny64):
     for extrapolate in (False, True):
         ref = phenotype_blendshape_weights(p, list(PHENOTYPES), make_phenotype_anchors(F64), anny64.phenotype_mask, extrapolate=extrapolate)
         assert (phenotype_coefficients(p, tables, extrapolate) - ref).abs().max() < 1e-12
+    # a NaN value (a wild line-search trial point) gives NaN weights in its row only, no index error
+    q = p[:4].clone()
+    q[1, 2] = float("nan")
+    for extrapolate in (False, True):
+        w = phenotype_coefficients(q, tables, extrapolate)
+        assert torch.isnan(w[1]).any() and torch.isfinite(w[[0, 2, 3]]).all()
 
 
 def test_zero_pose_is_a_tpose_in_the_smpl_frame(anny64):

@@ -229,6 +229,8 @@ def phenotype_coefficients(p: Tensor, tables: dict[str, Tensor], extrapolate: bo
     Same values as ``anny.models.phenotype.phenotype_blendshape_weights`` with the other
     phenotypes at their defaults (tested); values are clamped to the anchors' range unless
     ``extrapolate``. At an interior anchor the gradient is the right-sided one (anny: left-sided).
+    A NaN value makes its row's weights NaN (so a line-search trial point with a NaN shape gives a
+    NaN loss, which the optimiser rejects, instead of an out-of-range index).
     """
     a0, a1, step = tables["a0"], tables["a1"], tables["step"]
     if not extrapolate:
@@ -236,6 +238,7 @@ def phenotype_coefficients(p: Tensor, tables: dict[str, Tensor], extrapolate: bo
         p = torch.where(p > a1, a1, p)
     t = (p - a0) / step
     seg = torch.minimum(t.detach().floor().clamp_min(0), tables["last_segment"].to(t.dtype))
+    seg = torch.nan_to_num(seg, nan=0.0)  # a NaN value gives NaN weights (alpha), not a wild index
     alpha = t - seg
     lo = tables["base"] + seg.long()
     n = int(tables["num_exposed"])

@@ -60,7 +60,7 @@ def test_fit_stage3_writes_a_valid_artifact(tmp_path):
     chunk, truth, body = make_problem(B=2, T=24, sfm_scale=2.0)
     paths = write_chunk_artifacts(tmp_path, chunk)
     prior = IdentityPosePrior(sigma=10.0)
-    params = {**PARAMS, "threads": 1, "stage3": {"max_steps": 3, "max_iter": 3, "fallback": {"data_ratio": 1e6}}}
+    params = {**PARAMS, "threads": 1, "stage3": {"max_steps": 3, "max_iter": 3, "fallback": {"data_ratio": 1e6, "loss": False}}}
     try:
         run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=params, models=(body, prior))
         run_fit(2, *paths.values(), tmp_path / "stage2.h5", init=tmp_path / "stage1.h5", params=params, models=(body, prior))
@@ -78,6 +78,7 @@ def test_fit_stage3_writes_a_valid_artifact(tmp_path):
     assert s3["contacts"].shape == (2, 24, 22) and s3["track_mask"].all()
     assert s3["floor_planes"].shape == (1, 3) and s3["floor_index"].tolist() == [0, 0]
     assert len(s3["horizon"]) == len(s3["losses/total"]) == 4
+    assert s3.attrs["loss"] > 0 and s3.attrs["stage2_loss"] > 0  # the default formulation represents stage 2
     np.testing.assert_allclose(s3["cam_t"], chunk.cam_t.numpy() * float(s3["alpha"]), rtol=1e-5)
     assert s3.provenance["inputs"]["init"] == s2.content_digest
 

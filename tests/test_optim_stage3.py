@@ -263,7 +263,8 @@ def test_a_shorter_track_counts_only_its_own_frames(start):
 
 
 def _cfg(p, **over):
-    cfg = {**p["stage3"], "max_steps": 4, "max_iter": 3, **over}
+    fb = {**p["stage3"]["fallback"], **over.pop("fallback", {})}
+    cfg = {**p["stage3"], "max_steps": 4, "max_iter": 3, "fallback": fb, **over}
     cfg["schedule"] = {**p["stage3"]["schedule"], "chunk_size": 8, "init_steps": 2, "chunk_steps": 1}
     return cfg
 
@@ -285,7 +286,7 @@ def test_stage3_runs_grows_the_horizon_and_is_deterministic(start):
     assert torch.equal(r1.state.trans, r2.state.trans) and torch.equal(r1.latents, r2.latents)
 
 
-def test_a_forced_failure_falls_back_to_stage2(start):
+def test_a_forced_failure_falls_back_to_stage2(start, monkeypatch):
     chunk, truth, body, prior, s2, p = start
     gmm = tiny_init_gmm()
     # a 2D error limit no result can meet
@@ -294,6 +295,27 @@ def test_a_forced_failure_falls_back_to_stage2(start):
     torch.testing.assert_close(res.state.trans, s2.trans)
     assert res.data_error_px2 > 0 and res.stage2_data_error_px2 >= 0
     assert ((res.contacts >= 0) & (res.contacts <= 1)).all() and res.contacts.abs().sum() > 0
+    # the loss rule: an optimiser that returns a worse point (every frame moved 0.3 m) is rejected
+    import slahmr.optim.stage3 as st3
+
+    real = st3.optimise
+
+    def worse(scene, v0, *a, **k):
+        v, run, horizons, slog = real(scene, v0, *a, **k)
+        v = v0.detached()
+        v.trans += 0.3
+        v.seg_trans += 0.3
+        v.seg_joints += 0.3
+        return v, run, horizons, slog
+
+    monkeypatch.setattr(st3, "optimise", worse)
+    res = fit_stage3(chunk, body, prior, tiny_motion(), gmm, s2, _cfg(p, fallback={"data_ratio": None}), p["lbfgs"], p["sigma_px"])
+    assert res.fallback and "ends above its value at stage 2's trajectory" in res.fallback_reason
+    assert res.loss > res.stage2_loss > 0
+    torch.testing.assert_close(res.state.trans, s2.trans)
+    monkeypatch.undo()
+    res = fit_stage3(chunk, body, prior, tiny_motion(), gmm, s2, _cfg(p, fallback={"data_ratio": None}), p["lbfgs"], p["sigma_px"])
+    assert not res.fallback and res.loss < res.stage2_loss
     # a motion prior that produces NaN: numerical failure, same fallback
     bad = tiny_motion()
     with torch.no_grad():
@@ -325,3 +347,80 @@ def test_segments_reproduce_the_single_rollout_when_activated(start):
     # equivariance), at the next start: 2 tracks x 2 defects of 0.1 m
     v5.seg_trans[:, 1, 0] += 0.1
     assert float(scene5.terms(v5, scene5.predict(v5, 24))["continuity"]) == pytest.approx(0.5 * 2 * 2 * 0.01, rel=1e-6)
+
+
+def test_trajectory_starts_keep_stage2_and_the_anchored_scale_keeps_the_cameras_view(start):
+    """Per-frame starts from stage 2 (``segment_init: trajectory``) are stage 2 exactly; with the
+    scale anchored to the camera centres, changing alpha alone moves every frame by
+    ``(alpha - alpha_ref) c_t`` and leaves the 2D term unchanged (a change of variables)."""
+    chunk, truth, body, prior, s2, p = start
+    ch = chunk.__class__(**{**chunk.__dict__, "vis": chunk.vis.clone(), "keypoints": chunk.keypoints.clone()})
+    base, v0, _ = _scene((ch, *start[1:]), mask_second=False)
+    scenes = {
+        a: MotionScene(base.chunk, body, prior, base.motion, base.init_gmm, base.floor_index, segment_frames=1, segment_init="trajectory", anchor_scale=a)
+        for a in (False, True)
+    }
+    vs = {a: sc.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, v0.floors) for a, sc in scenes.items()}
+    S = base.S
+    preds = {a: scenes[a].predict(vs[a], S) for a in scenes}
+    # trajectory starts: every frame is stage 2's state, with or without the anchor (alpha = alpha_ref)
+    assert not scenes[True].activate_segments(vs[True], 0, S)
+    for a in scenes:
+        torch.testing.assert_close(preds[a].trans_w, s2.trans, atol=1e-8, rtol=0)
+        torch.testing.assert_close(preds[a].joints_w, body.joints(s2.root_orient, s2.pose_body, s2.trans, s2.shape[:, None]), atol=1e-8, rtol=0)
+    e = {a: float(scenes[a].terms(vs[a], preds[a])["joints2d"]) for a in scenes}
+    assert e[True] == pytest.approx(e[False], rel=1e-12)
+    # change the scale only
+    d_alpha = 0.7
+    for a in scenes:
+        with torch.no_grad():
+            vs[a].log_alpha.copy_(torch.log(vs[a].log_alpha.exp() + d_alpha))
+    moved = {a: scenes[a].predict(vs[a], S) for a in scenes}
+    c = scenes[True].cam_centre
+    assert (c[:, 1:] - c[:, :1]).norm(dim=-1).max() > 0.1  # the camera translates
+    torch.testing.assert_close(moved[True].trans_w, s2.trans + d_alpha * c, atol=1e-8, rtol=0)
+    torch.testing.assert_close(moved[True].joints_w, preds[True].joints_w + d_alpha * c[:, :, None], atol=1e-8, rtol=0)
+    torch.testing.assert_close(moved[False].trans_w, preds[False].trans_w, atol=1e-8, rtol=0)  # plain: people stay put in the world
+    e2 = {a: float(scenes[a].terms(vs[a], moved[a])["joints2d"]) for a in scenes}
+    assert e2[True] == pytest.approx(e[True], rel=1e-9)
+    assert e2[False] > 1.5 * e[False]
+    # the world velocities of the states move with the camera centre's velocity
+    x = scenes[True].first_state(vs[True])[0]
+    R_w2p = moved[True].R_w2p
+    want_v = torch.einsum("bij,bj->bi", R_w2p, d_alpha * scenes[True].cam_centre_vel[:, 0])
+    x_plain = scenes[False].first_state(vs[False])[0]
+    torch.testing.assert_close(x.trans_vel - x_plain.trans_vel, want_v, atol=1e-8, rtol=0)
+
+
+def test_amortised_latents_are_the_posterior_means_plus_the_variable(start):
+    """With ``amortise_latents`` the variables start at 0 and the transitions' latents are the
+    encoder's posterior means of the current states: at the start the prediction is the plain
+    one; when a state moves, the latents of its two transitions follow."""
+    chunk, truth, body, prior, s2, p = start
+    ch = chunk.__class__(**{**chunk.__dict__, "vis": chunk.vis.clone(), "keypoints": chunk.keypoints.clone()})
+    base, v0, _ = _scene((ch, *start[1:]), mask_second=False)
+    kw = dict(segment_frames=1, segment_init="trajectory", anchor_scale=True)
+    plain = MotionScene(base.chunk, body, prior, base.motion, base.init_gmm, base.floor_index, **kw)
+    amort = MotionScene(base.chunk, body, prior, base.motion, base.init_gmm, base.floor_index, amortise_latents=True, **kw)
+    assert amort.amortise_latents and not plain.amortise_latents
+    args = (s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, v0.floors)
+    vp, va = plain.init_vars(*args), amort.init_vars(*args)
+    assert va.latents.abs().max() == 0 and vp.latents.abs().max() > 0
+    S = base.S
+    a, b = plain.predict(vp, S), amort.predict(va, S)
+    torch.testing.assert_close(b.latents, vp.latents, atol=1e-9, rtol=0)
+    for k in ("trans_w", "joints_w", "joints_reg", "contacts", "prior_mean"):
+        torch.testing.assert_close(getattr(b, k), getattr(a, k), atol=1e-9, rtol=0)
+    ta, tb = plain.terms(vp, a), amort.terms(va, b)
+    for k in ta:
+        assert float(tb[k]) == pytest.approx(float(ta[k]), rel=1e-9, abs=1e-9), k
+    # move the start of frame 5 of track 0: only transitions 4 -> 5 and 5 -> 6 change their latents
+    with torch.no_grad():
+        va.seg_trans[0, 4] += 0.05
+    z = amort.predict(va, S).latents
+    changed = (z - b.latents).abs().amax(-1) > 1e-9
+    assert changed[0].nonzero().flatten().tolist() == [4, 5] and not changed[1].any()
+    # other formulations refuse it (the latents there are not between two state variables)
+    for over in ({"segment_frames": 2}, {"segment_init": "rollout"}):
+        with pytest.raises(ValueError, match="amortise_latents needs"):
+            MotionScene(base.chunk, body, prior, base.motion, base.init_gmm, base.floor_index, **{**kw, **over}, amortise_latents=True)

@@ -433,9 +433,10 @@ STAGE2 = register(
 STAGE3 = register(
     Schema(
         step="stage3",
-        version=1,
+        version=2,
         doc="Stage 3 (motion prior): every track rolled out by the HuMoR motion prior from an optimised first state "
-        "and transition latents, with floor(s), contacts and the camera scale (docs/optimisation.md). The world-frame "
+        "and transition latents (or, by default, per-frame states tied by the decoder), with floor(s), contacts and the "
+        "camera scale (docs/optimisation.md). The world-frame "
         "result has the datasets of stages 1-2, so downstream code treats all stages alike. When stage 3 fails "
         "(`fallback`), the result datasets hold stage 2's, and `contacts` the prior's contacts along it.",
         dims={"B": "tracks", "T": "frames of the chunk", "F": "floor planes", "K": "outer L-BFGS steps + 1"},
@@ -458,6 +459,8 @@ STAGE3 = register(
             Attr("data_error_px2", "float", "final stage-3 robust 2D error per observed keypoint coordinate (NaN after a numerical failure)", unit="px^2"),
             Attr("stage2_data_error_px2", "float", "the same for stage 2's result", unit="px^2"),
             Attr("max_defect_m", "float", "segmented formulation: largest mean joint distance between a segment's start and its predecessor's prediction of it (0: one rollout per track)", unit="m"),
+            Attr("loss", "float", "stage 3's weighted objective at its result, over every track's whole interval (NaN after a numerical failure)"),
+            Attr("stage2_loss", "float", "the same objective at stage 2's trajectory (NaN where the formulation cannot represent it: segments longer than one frame or started from the rollout)"),
             Attr("schedule_log", "json", "horizon events: [step, horizon, event]"),
         ),
     )

@@ -106,6 +106,8 @@ def stage3_attrs(chunk: Chunk, res, opt_scale: bool, body_backend: str, pose_pri
             "data_error_px2": float(res.data_error_px2),
             "stage2_data_error_px2": float(res.stage2_data_error_px2),
             "max_defect_m": float(res.max_defect_m),
+            "loss": float(res.loss),
+            "stage2_loss": float(res.stage2_loss),
             "schedule_log": [list(e) for e in res.schedule_log],
         }
     )

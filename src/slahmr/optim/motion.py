@@ -20,6 +20,11 @@ variable size.
   out for ``H - 1`` steps; the body model is run once, in the prior frame, on the rolled-out
   parameters (joint consistency and contact terms need it there), and its joints and keypoints
   are mapped rigidly to the world for the 2D term (the official code runs the body model twice).
+* **Three changes of variables** (pipeline defaults; docs/optimisation.md): one frame per
+  segment with every start kept at stage 2's state (``segment_frames=1``,
+  ``segment_init="trajectory"``: the decoder then acts through the continuity term, all steps in
+  parallel); positions stored relative to the alpha-scaled camera centres (``anchor_scale``);
+  latents stored as offsets from the encoder's posterior means (``amortise_latents``).
 """
 
 from __future__ import annotations
@@ -36,8 +41,8 @@ from torch import Tensor
 from ..body.base import BodyModel
 from ..body.skeleton import CONTACT_JOINTS, NUM_JOINTS, SMPL_PARENTS
 from ..geometry import rotmat_to_rotvec, rotvec_to_rotmat
-from ..priors.humor import HumorModel, motion_prior_nll
-from ..priors.state import MotionState, build_states, cat_states, init_state_features
+from ..priors.humor import HumorModel, motion_prior_nll, transition_pairs
+from ..priors.state import MotionState, build_states, cat_states, init_state_features, linear_velocity
 from . import losses
 from .floor import canonical_prior_frames, floor_from_vector, params_from_frame, params_to_frame, points_from_frame
 from .scene import Chunk
@@ -211,6 +216,7 @@ class Prediction:
     contacts: Tensor  # (B,H,9) probabilities (step 0 repeats step 1)
     prior_mean: Tensor  # (B,H-1,L)
     prior_var: Tensor
+    latents: Tensor  # (B,H-1,L) the transitions' latents (the variables, or amortised: see MotionScene)
     x0: MotionState  # (B,) first state, prior frame (canonical)
     R_w2p: Tensor  # (B,3,3)
     t_w2p: Tensor  # (B,3)
@@ -231,6 +237,15 @@ class MotionScene:
         sigma: Geman-McClure scale of the 2D term (px).
         segment_frames: 0 (the official formulation: one rollout per track) or the length ``L``
             of the rollout segments of the segmented formulation (:meth:`predict`).
+        segment_init: ``"rollout"``: a segment start is set to the previous segment's prediction
+            when the horizon reaches it (the trajectory there is the official rollout continued);
+            ``"trajectory"``: the starts keep the stage-2 states :meth:`init_vars` gave them.
+        anchor_scale: parameterise positions relative to the scaled camera centre (see
+            :meth:`scale_shift`), so that a change of ``alpha`` alone leaves every person where the
+            cameras see them. A change of variables: the objective and its minima are the same.
+        amortise_latents: (one frame per segment only) the latent of each transition is the
+            encoder's posterior mean of its two states plus the variable (:meth:`_roll`), so the
+            latents follow when the states move. A change of variables too.
     """
 
     def __init__(
@@ -244,7 +259,12 @@ class MotionScene:
         fps: float = 30.0,
         sigma: float = 100.0,
         segment_frames: int = 0,
+        segment_init: str = "rollout",
+        anchor_scale: bool = False,
+        amortise_latents: bool = False,
     ):
+        if segment_init not in ("rollout", "trajectory"):
+            raise ValueError(f"segment_init must be 'rollout' or 'trajectory', got {segment_init!r}")
         self.chunk, self.body, self.pose_prior, self.motion, self.init_gmm = chunk, body, pose_prior, motion, init_gmm
         self.sync = TrackSync.from_mask(chunk.mask)
         if self.sync.S < 2:
@@ -260,10 +280,24 @@ class MotionScene:
         self.cam_t = sync.gather_frames(chunk.cam_t)
         self.intrins = sync.gather_frames(chunk.intrins)
         self.contact_expand = _CONTACT_EXPAND.to(chunk.keypoints.dtype)
+        self.segment_init, self.anchor_scale = segment_init, bool(anchor_scale)
+        if amortise_latents and not self.represents_trajectory:
+            raise ValueError("amortise_latents needs one frame per segment started from the trajectory (segment_frames 1, segment_init trajectory)")
+        self.amortise_latents = bool(amortise_latents)
+        # camera centres -R^T t (SfM units, world) at each track step and their velocity (per second)
+        centre = -torch.einsum("bsji,bsj->bsi", self.cam_R, self.cam_t)
+        self.cam_centre, self.cam_centre_vel = centre, linear_velocity(centre, self.fps, dim=-2)
+        self.log_alpha_ref: Tensor | None = None  # set by init_vars: the scale at which shifts vanish
 
     @property
     def S(self) -> int:
         return self.sync.S
+
+    @property
+    def represents_trajectory(self) -> bool:
+        """The variables :meth:`init_vars` makes reproduce the given per-frame trajectory exactly
+        (one frame per segment, starts kept at it), so losses there are losses of that trajectory."""
+        return self.segment_frames == 1 and self.segment_init == "trajectory"
 
     @property
     def K(self) -> int:
@@ -276,6 +310,22 @@ class MotionScene:
         n, d = floor_from_vector(floors)
         return n[self.floor_index], d[self.floor_index]
 
+    def scale_shift(self, v: MotionVars) -> tuple[Tensor, Tensor] | None:
+        """World position and velocity shifts ``(a c_s, a dc_s/dt)`` (BxSx3 each), with
+        ``a = alpha - alpha_ref`` and ``c_s`` the camera centre at track step ``s``; None when the
+        scale is not anchored.
+
+        A point seen at camera coordinates ``x_c`` is at ``R^T x_c + alpha c`` in the world, so
+        with positions stored as ``x - (alpha - alpha_ref) c`` a change of ``alpha`` moves every
+        person along with the cameras: the 2D term does not change, and the scale is decided by
+        what the motion prior says about the resulting world motion. Without it a scale change
+        must be made by moving every frame's variables together, a direction L-BFGS finds slowly.
+        """
+        if not self.anchor_scale or self.log_alpha_ref is None:
+            return None
+        a = v.log_alpha.exp() - self.log_alpha_ref.exp()
+        return a * self.cam_centre, a * self.cam_centre_vel
+
     def first_state(self, v: MotionVars) -> tuple[MotionState, Tensor, Tensor, Tensor, Tensor]:
         """The canonical first state of every track.
 
@@ -285,24 +335,53 @@ class MotionScene:
         n, d = self.floors_of_tracks(v.floors)
         J0 = self.body.rest_joints(v.shape)[:, 0]
         R0 = rotvec_to_rotmat(v.root_orient)
-        R_w2p, t_w2p = canonical_prior_frames(R0, v.trans, J0, n, d)
-        root_p, trans_p = params_to_frame(R_w2p, t_w2p, R0, v.trans, J0)
+        shift = self.scale_shift(v)
+        trans0, trans_vel0, joints_vel0 = v.trans, v.trans_vel, v.joints_vel
+        if shift is not None:
+            trans0 = trans0 + shift[0][:, 0]
+        R_w2p, t_w2p = canonical_prior_frames(R0, trans0, J0, n, d)
+        if shift is not None:  # velocities are prior-frame variables: rotate the world shift in
+            dv = torch.einsum("bij,bj->bi", R_w2p, shift[1][:, 0])
+            trans_vel0, joints_vel0 = trans_vel0 + dv, joints_vel0 + dv[:, None]
+        root_p, trans_p = params_to_frame(R_w2p, t_w2p, R0, trans0, J0)
         pose0 = self.pose_prior.decode(v.pose_z)
         joints0 = self.body.joints(rotmat_to_rotvec(root_p), pose0, trans_p, v.shape)
-        x0 = MotionState(trans_p, v.trans_vel, root_p, v.root_orient_vel, rotvec_to_rotmat(pose0), joints0, v.joints_vel)
+        x0 = MotionState(trans_p, trans_vel0, root_p, v.root_orient_vel, rotvec_to_rotmat(pose0), joints0, joints_vel0)
         return x0, R_w2p, t_w2p, J0, pose0
 
+    def segment_shift(self, v: MotionVars, R_w2p: Tensor, K: int) -> tuple[Tensor, Tensor] | None:
+        """Prior-frame position and velocity shifts (Bx(K-1)x3) of segment starts 1..K-1 under
+        :meth:`scale_shift`: a world shift ``d_s`` moves a point by ``R_w2p (d_s - d_0)`` plus the
+        first frame's height change (the prior frame follows the first state along the floor)."""
+        shift = self.scale_shift(v)
+        if shift is None or K < 2:
+            return None
+        k = torch.arange(1, K) * self.segment_frames
+        d0 = torch.einsum("bij,bj->bi", R_w2p, shift[0][:, 0])
+        dk = torch.einsum("bij,bkj->bki", R_w2p, shift[0][:, k])
+        d0_xy = torch.cat([d0[:, :2], torch.zeros_like(d0[:, 2:])], -1)
+        return dk - d0_xy[:, None], torch.einsum("bij,bkj->bki", R_w2p, shift[1][:, k])
+
     # -------------------------------------------------------------- one evaluation
-    def segment_starts(self, v: MotionVars, K: int) -> tuple[MotionState, Tensor]:
+    def segment_starts(self, v: MotionVars, K: int, R_w2p: Tensor | None = None) -> tuple[MotionState, Tensor]:
         """The start states of segments 1..K-1 (prior frame) and their poses (axis-angle).
 
         A start is a full HuMoR state, like the rollout's own states: its joints are a variable
-        too (the joint-consistency term ties them to the body model, as at every frame)."""
+        too (the joint-consistency term ties them to the body model, as at every frame). With the
+        scale anchored, ``R_w2p`` (Bx3x3, the tracks' prior frames) is required."""
         sl = slice(0, K - 1)
         pose = self.pose_prior.decode(v.seg_pose_z[:, sl])
+        trans, trans_vel, joints, joints_vel = v.seg_trans[:, sl], v.seg_trans_vel[:, sl], v.seg_joints[:, sl], v.seg_joints_vel[:, sl]
+        shift = self.segment_shift(v, R_w2p, K) if R_w2p is not None else None
+        if shift is None and self.scale_shift(v) is not None and K > 1:
+            raise ValueError("segment_starts: the anchored scale needs the prior frames R_w2p")
+        if shift is not None:
+            dp, dv = shift
+            trans, joints = trans + dp, joints + dp[:, :, None]
+            trans_vel, joints_vel = trans_vel + dv, joints_vel + dv[:, :, None]
         st = MotionState(
-            v.seg_trans[:, sl], v.seg_trans_vel[:, sl], rotvec_to_rotmat(v.seg_root_orient[:, sl]), v.seg_root_orient_vel[:, sl],
-            rotvec_to_rotmat(pose), v.seg_joints[:, sl], v.seg_joints_vel[:, sl],
+            trans, trans_vel, rotvec_to_rotmat(v.seg_root_orient[:, sl]), v.seg_root_orient_vel[:, sl],
+            rotvec_to_rotmat(pose), joints, joints_vel,
         )
         return st, pose
 
@@ -313,31 +392,34 @@ class MotionScene:
         its start variables are set, in place and in order of ``k``, to segment ``k - 1``'s
         prediction of that frame, so the trajectory at the new frames is exactly the official
         rollout continued (every segment uses the track's HuMoR trans-to-joint offset) and the
-        continuity term is zero there.
+        continuity term is zero there. With ``segment_init = "trajectory"`` nothing changes (the
+        starts keep their initial states).
         Returns True if any variable changed.
         """
         L = self.segment_frames
         ks = [k for k in range(1, self.K) if H_old <= k * L < H_new]
-        if not ks:
+        if not ks or self.segment_init == "trajectory":
             return False
         with torch.no_grad():
-            x0, *_ = self.first_state(v)
+            x0, R_w2p, *_ = self.first_state(v)
+            shift = self.segment_shift(v, R_w2p, self.K)  # the variables are the states minus it
+            dp, dv = (torch.zeros_like(v.seg_trans),) * 2 if shift is None else shift
             for k in ks:
-                prev = x0 if k == 1 else self.segment_starts(v, k)[0].index(slice(None), k - 2)
+                prev = x0 if k == 1 else self.segment_starts(v, k, R_w2p)[0].index(slice(None), k - 2)
                 z = v.latents[:, (k - 1) * L : k * L]
                 t2j = -x0.joints[:, 0, :2]  # the track's rollout offset (x0 is canonical)
                 end = self.motion.roll_out(prev, z, canonicalize_input=True, trans2joint=t2j).states.index(slice(None), -1)
                 pose = rotmat_to_rotvec(end.pose_body)
-                v.seg_trans[:, k - 1] = end.trans
+                v.seg_trans[:, k - 1] = end.trans - dp[:, k - 1]
                 v.seg_root_orient[:, k - 1] = rotmat_to_rotvec(end.root_orient)
                 v.seg_pose_z[:, k - 1] = self.pose_prior.encode(pose)
-                v.seg_trans_vel[:, k - 1] = end.trans_vel
+                v.seg_trans_vel[:, k - 1] = end.trans_vel - dv[:, k - 1]
                 v.seg_root_orient_vel[:, k - 1] = end.root_orient_vel
-                v.seg_joints_vel[:, k - 1] = end.joints_vel
-                v.seg_joints[:, k - 1] = end.joints
+                v.seg_joints_vel[:, k - 1] = end.joints_vel - dv[:, k - 1, None]
+                v.seg_joints[:, k - 1] = end.joints - dp[:, k - 1, None]
         return True
 
-    def _roll(self, v: MotionVars, x0: MotionState, pose0: Tensor, H: int):
+    def _roll(self, v: MotionVars, x0: MotionState, pose0: Tensor, H: int, R_w2p: Tensor):
         """States (B,H) in the prior frame, axis-angle poses (B,H,21,3), contact logits of frames
         1..H-1, the prior of transitions 0..H-2, and (segmented) the continuity data."""
         L = self.segment_frames
@@ -346,11 +428,14 @@ class MotionScene:
             r = self.motion.roll_out(x0, v.latents[:, : H - 1])
             st = cat_states([x0.index(slice(None), None), r.states], 1)
             pose = torch.cat([pose0[:, None], rotmat_to_rotvec(r.states.pose_body)], 1)
-            return st, pose, r.contact_logits, r.prior_mean, r.prior_var, None
+            return st, pose, r.contact_logits, r.prior_mean, r.prior_var, None, v.latents[:, : H - 1]
         B, Lz = x0.trans.shape[0], v.latents.shape[-1]
-        starts, seg_pose = self.segment_starts(v, K)
+        starts, seg_pose = self.segment_starts(v, K, R_w2p)
         starts = cat_states([x0.index(slice(None), None), starts], 1)  # (B,K)
         z = v.latents[:, : K * L]
+        if self.amortise_latents:  # L = 1: transition k -> k+1 is between starts k and k+1
+            xp, xn = transition_pairs(starts, self.motion.exact_heading)
+            z = z[:, : K - 1] + self.motion.posterior(xp, xn)[0]
         if z.shape[1] < K * L:  # the last segment runs past the last transition: padded, masked out
             z = torch.cat([z, z.new_zeros(B, K * L - z.shape[1], Lz)], 1)
         flat = starts.map(lambda x, e: x.reshape(B * K, *x.shape[2:]))
@@ -370,7 +455,7 @@ class MotionScene:
         k_start = torch.arange(1, K) * L
         seg_mask = self.sync.valid[:, k_start] & (k_start < H)[None]
         seg = (outs.map(lambda x, e: x[:, : K - 1, L - 1]), starts.map(lambda x, e: x[:, 1:]), seg_mask)
-        return st, pose, logits, pm, pv, seg
+        return st, pose, logits, pm, pv, seg, z[:, : H - 1]
 
     def predict(self, v: MotionVars, H: int) -> Prediction:
         """Roll out every track for ``H`` frames (``2 <= H <= S``) and evaluate the body model.
@@ -384,7 +469,7 @@ class MotionScene:
         if not 2 <= H <= self.S:
             raise ValueError(f"horizon {H} outside 2..{self.S}")
         x0, R_w2p, t_w2p, J0, pose0 = self.first_state(v)
-        st, pose_aa, logits, pm, pv, seg = self._roll(v, x0, pose0, H)
+        st, pose_aa, logits, pm, pv, seg, z = self._roll(v, x0, pose0, H, R_w2p)
         root_aa = rotmat_to_rotvec(st.root_orient)
         joints_p, kp_p = self.body.joints_keypoints(root_aa, pose_aa, st.trans, v.shape[:, None])
         root_w, trans_w = params_from_frame(R_w2p, t_w2p, st.root_orient, st.trans, J0)
@@ -402,6 +487,7 @@ class MotionScene:
             contacts=torch.cat([c[:, :1], c], 1),
             prior_mean=pm,
             prior_var=pv,
+            latents=z,
             x0=x0,
             R_w2p=R_w2p,
             t_w2p=t_w2p,
@@ -428,7 +514,7 @@ class MotionScene:
             "pose_prior": losses.masked_sum(self.pose_prior.pose_energy(p.pose_body), m),
             "shape_prior": losses.shape_prior(self.body.shape_prior(v.shape), self.chunk.T),
             # transition s -> s+1 counts when frame s+1 is valid
-            "motion_prior": losses.masked_sum(motion_prior_nll(v.latents[:, : H - 1], p.prior_mean, p.prior_var), m[:, 1:]),
+            "motion_prior": losses.masked_sum(motion_prior_nll(p.latents, p.prior_mean, p.prior_var), m[:, 1:]),
             "init_motion_prior": init * max(1.0, self.S / H),
             "joint_consistency": losses.joint_consistency(p.joints_p, p.joints_reg, m),
             "bone_length": losses.bone_length(p.joints_reg, SMPL_PARENTS, m),
@@ -466,6 +552,8 @@ class MotionScene:
             joints_p = self.body.joints(rotmat_to_rotvec(root_p), pb, trans_p, shape[:, None])
             states = build_states(trans_p, root_p, pb, joints_p, self.fps)
             latents = self.motion.infer(states).post_mean
+            if self.amortise_latents:  # the posterior mean is added in _roll: the variable starts at 0
+                latents = torch.zeros_like(latents)
             x0 = states.index(slice(None), 0)
         seg = {}
         if self.segment_frames:
@@ -480,6 +568,7 @@ class MotionScene:
                 "seg_joints_vel": at.joints_vel.clone(),
                 "seg_joints": at.joints.clone(),
             }
+        self.log_alpha_ref = log_alpha.detach().clone()
         return MotionVars(
             trans=tr[:, 0].clone(),
             root_orient=rotmat_to_rotvec(ro[:, 0]),

@@ -9,7 +9,10 @@ rollout over each whole track, scattered back into the chunk's frames.
 Failure handling: a non-finite loss or parameter during the loop restores the last good step
 and stops (as stages 1-2). The result then **falls back to stage 2** (flagged, with the reason)
 when the initial loss or the final rollout is not finite, when the optimisation raises a
-numerical error, or when the final 2D data term is much worse than stage 2's on the same frames:
+numerical error, when (``fallback.loss``) the stage-3 objective over the whole intervals ends
+above its value at stage 2's trajectory (defined where the variables can represent that
+trajectory: one frame per segment, started from it), or, if ``fallback.data_ratio`` is set,
+when the final 2D data term is much worse than stage 2's on the same frames:
 ``e3 > data_ratio * e2 + slack_px^2`` with ``e`` the robust 2D error per observed keypoint
 coordinate (px², :func:`data_error`).
 """
@@ -33,7 +36,7 @@ from ..priors.state import build_states, trans_to_joint, transform_state, pack_s
 from . import losses
 from .floor import canonical_prior_frames, estimate_floors, floor_to_vector, params_to_frame
 from .horizon import HorizonSchedule
-from .lbfgs import RunLog, run_lbfgs
+from .lbfgs import RunLog, run_lbfgs, weighted_total
 from .motion import MotionScene, MotionVars, Prediction, is_finite_prediction
 from .scene import Chunk, hold_outside
 from .stages import FitState, world_joints
@@ -61,6 +64,8 @@ class Stage3Result:
     data_error_px2: float = float("nan")  # final stage-3 2D error per coordinate
     stage2_data_error_px2: float = float("nan")
     max_defect_m: float = 0.0  # segmented formulation: largest mean joint distance at a segment start
+    loss: float = float("nan")  # the weighted stage-3 objective at the result (whole intervals)
+    stage2_loss: float = float("nan")  # the same at stage 2's trajectory (where representable)
     schedule_log: list = field(default_factory=list)
 
 
@@ -230,11 +235,23 @@ def fit_stage3(
     s2 = s2.detached()
     j2 = world_joints(body, s2)
     floors, floor_index = initial_floors(chunk, j2, s2.root_orient, cfg["floor"])
-    scene = MotionScene(chunk, body, pose_prior, motion, init_gmm, floor_index, fps=cfg["fps"], sigma=sigma, segment_frames=cfg["segment_frames"])
+    amortise = bool(cfg["amortise_latents"])
+    if amortise and not (cfg["segment_frames"] == 1 and cfg["segment_init"] == "trajectory"):
+        log.info("amortise_latents applies with segment_frames 1 and segment_init trajectory only: not used here")
+        amortise = False
+    scene = MotionScene(
+        chunk, body, pose_prior, motion, init_gmm, floor_index, fps=cfg["fps"], sigma=sigma, segment_frames=cfg["segment_frames"],
+        segment_init=cfg["segment_init"], anchor_scale=cfg["anchor_scale"], amortise_latents=amortise,
+    )
     if abs(chunk.fps - scene.fps) > 0.01 * scene.fps:
         log.warning("chunk at %.2f fps, the motion prior works at %.2f fps: velocities use the prior's rate", chunk.fps, scene.fps)
     v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
     e2 = data_error(stage2_data_term(chunk, body, s2, sigma), chunk.keypoints, chunk.mask)
+    thr = cfg["contact_height_threshold"]
+    L2 = float("nan")
+    if scene.represents_trajectory:  # the initial variables are stage 2's trajectory exactly
+        with torch.no_grad():
+            L2 = float(weighted_total(scene.terms(v0, scene.predict(v0, scene.S), thr), weights))
     flags: list[str] = []
     reason = ""
     run, horizons, slog = RunLog(), [], []
@@ -246,30 +263,35 @@ def fit_stage3(
         scene.activate_segments(v, horizons[-1] if horizons else 0, scene.S + 1)  # segments never reached
         with torch.no_grad():
             p = scene.predict(v, scene.S)
-            j3 = float(scene.terms(v, p, cfg["contact_height_threshold"])["joints2d"])
-        e3 = data_error(j3, scene.keypoints, scene.sync.valid)
+            t3 = scene.terms(v, p, thr)
+            L3 = float(weighted_total(t3, weights))
+        e3 = data_error(float(t3["joints2d"]), scene.keypoints, scene.sync.valid)
         defect = segment_defect(p)
         fb = cfg["fallback"]
-        if not is_finite_prediction(p) or not math.isfinite(e3):
+        if not is_finite_prediction(p) or not math.isfinite(e3) or not math.isfinite(L3):
             reason = "the final rollout is not finite"
-        elif e3 > fb["data_ratio"] * e2 + fb["slack_px"] ** 2:
+        elif fb["loss"] and L3 > L2:  # (never when L2 is NaN: not representable)
+            reason = f"stage-3 loss {L3:.4g} ends above its value at stage 2's trajectory ({L2:.4g})"
+        elif fb["data_ratio"] is not None and e3 > fb["data_ratio"] * e2 + fb["slack_px"] ** 2:
             reason = f"2D error {e3:.1f} px^2 per coordinate vs stage 2's {e2:.1f} (limit {fb['data_ratio']} x + {fb['slack_px']}^2)"
     except (FloatingPointError, torch.linalg.LinAlgError) as e:
         reason = f"numerical failure: {e}"
-        e3, defect = float("nan"), float("nan")
+        e3, defect, L3 = float("nan"), float("nan"), float("nan")
     if reason:
         log.warning("stage 3 falls back to stage 2: %s", reason)
         flags.append(f"fallback_to_stage2: {reason}")
         contacts = teacher_forced_contacts(motion, scene, v0, s2.trans, s2.root_orient, s2.pose_body)
         state = s2
         joints, mask, floors_out = j2, chunk.mask.clone(), v0.floors
+        latents = v0.latents.detach()
     else:
         state, joints, contacts, mask = result_from_prediction(scene, v, p)
         floors_out = v.floors.detach()
+        latents = p.latents.detach()
     run.wall_time_s = time.perf_counter() - t0
     state.run = run
     return Stage3Result(
         state=state, joints=joints, contacts=contacts, track_mask=mask, floors=floors_out, floor_index=floor_index,
-        latents=v.latents.detach(), horizons=horizons, fallback=bool(reason), fallback_reason=reason, flags=flags,
-        data_error_px2=e3, stage2_data_error_px2=e2, schedule_log=slog, max_defect_m=defect,
+        latents=latents, horizons=horizons, fallback=bool(reason), fallback_reason=reason, flags=flags,
+        data_error_px2=e3, stage2_data_error_px2=e2, schedule_log=slog, max_defect_m=defect, loss=L3, stage2_loss=L2,
     )

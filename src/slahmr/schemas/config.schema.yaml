@@ -349,11 +349,30 @@ $defs:
           segment_frames:
             type: integer
             minimum: 0
-            default: 10
+            default: 1
             description: >
               0: the official formulation, one rollout per track from its first state (sequential over the whole horizon);
               L > 0: rollout segments of L frames whose start states are variables tied by the continuity term
               (multiple shooting; segments roll out in parallel, L sequential steps)
+          segment_init:
+            enum: [rollout, trajectory]
+            default: trajectory
+            description: >
+              segmented formulation: rollout = each segment start is set to the previous segment's prediction when the
+              horizon reaches it (the official rollout continued); trajectory = the starts keep stage 2's states
+          amortise_latents:
+            type: boolean
+            default: true
+            description: >
+              each transition's latent is HuMoR's posterior mean of its two states plus the variable, so the latents follow
+              the states (a change of variables; same objective). Applies with segment_frames 1 and segment_init
+              trajectory only (not used, with a log line, otherwise)
+          anchor_scale:
+            type: boolean
+            default: true
+            description: >
+              store positions relative to the alpha-scaled camera centres, so that changing alpha alone keeps every
+              person where the cameras see them (a change of variables that lets L-BFGS move the scale; same objective)
           weights:
             type: object
             default: {}
@@ -386,9 +405,14 @@ $defs:
             type: object
             default: {}
             additionalProperties: false
-            description: "stage 2's result is kept when stage 3's final 2D error e3 > data_ratio * e2 + slack_px^2 (px^2 per observed coordinate), or on numerical failure"
+            description: >
+              stage 2's result is kept on numerical failure; when `loss` and stage 3's objective ends above its value at
+              stage 2's trajectory (where the formulation represents it: segment_frames 1, segment_init trajectory); and,
+              unless data_ratio is null, when stage 3's final 2D error e3 > data_ratio * e2 + slack_px^2 (px^2 per
+              observed keypoint coordinate)
             properties:
-              data_ratio: {type: number, minimum: 0, default: 2.0}
+              loss: {type: boolean, default: true}
+              data_ratio: {type: [number, "null"], minimum: 0, default: null}
               slack_px: {type: number, minimum: 0, default: 2.0}
           fast:
             type: object
@@ -398,7 +422,7 @@ $defs:
             properties:
               max_steps: {type: [integer, "null"], minimum: 1, default: null}
               max_iter: {type: [integer, "null"], minimum: 1, default: 5}
-              segment_frames: {type: integer, minimum: 0, default: 10}
+              segment_frames: {type: integer, minimum: 0, default: 1}
               schedule:
                 type: object
                 default: {}

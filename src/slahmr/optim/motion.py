@@ -225,6 +225,13 @@ class Prediction:
     seg_mask: Tensor | None = None  # (B,K-1): segment k starts inside the track and the horizon
 
 
+def represents_trajectory(segment_frames: int, segment_init: str) -> bool:
+    """Whether :class:`MotionScene` with these settings starts from the given trajectory exactly
+    (one frame per segment, starts kept at it): where ``amortise_latents`` applies and stage 2's
+    trajectory has a stage-3 loss."""
+    return segment_frames == 1 and segment_init == "trajectory"
+
+
 class MotionScene:
     """Constants of one chunk's stage 3: observations in track time, models, floor assignment.
 
@@ -297,7 +304,7 @@ class MotionScene:
     def represents_trajectory(self) -> bool:
         """The variables :meth:`init_vars` makes reproduce the given per-frame trajectory exactly
         (one frame per segment, starts kept at it), so losses there are losses of that trajectory."""
-        return self.segment_frames == 1 and self.segment_init == "trajectory"
+        return represents_trajectory(self.segment_frames, self.segment_init)
 
     @property
     def K(self) -> int:
@@ -363,18 +370,16 @@ class MotionScene:
         return dk - d0_xy[:, None], torch.einsum("bij,bkj->bki", R_w2p, shift[1][:, k])
 
     # -------------------------------------------------------------- one evaluation
-    def segment_starts(self, v: MotionVars, K: int, R_w2p: Tensor | None = None) -> tuple[MotionState, Tensor]:
+    def segment_starts(self, v: MotionVars, K: int, R_w2p: Tensor) -> tuple[MotionState, Tensor]:
         """The start states of segments 1..K-1 (prior frame) and their poses (axis-angle).
 
         A start is a full HuMoR state, like the rollout's own states: its joints are a variable
-        too (the joint-consistency term ties them to the body model, as at every frame). With the
-        scale anchored, ``R_w2p`` (Bx3x3, the tracks' prior frames) is required."""
+        too (the joint-consistency term ties them to the body model, as at every frame).
+        ``R_w2p`` (Bx3x3): the tracks' prior frames (:meth:`first_state`), for the anchored scale."""
         sl = slice(0, K - 1)
         pose = self.pose_prior.decode(v.seg_pose_z[:, sl])
         trans, trans_vel, joints, joints_vel = v.seg_trans[:, sl], v.seg_trans_vel[:, sl], v.seg_joints[:, sl], v.seg_joints_vel[:, sl]
-        shift = self.segment_shift(v, R_w2p, K) if R_w2p is not None else None
-        if shift is None and self.scale_shift(v) is not None and K > 1:
-            raise ValueError("segment_starts: the anchored scale needs the prior frames R_w2p")
+        shift = self.segment_shift(v, R_w2p, K)
         if shift is not None:
             dp, dv = shift
             trans, joints = trans + dp, joints + dp[:, :, None]
@@ -534,7 +539,7 @@ class MotionScene:
         Each track's segment is taken relative to its first frame (padded by repeating the last),
         expressed in its prior frame (from ``floors``), given finite-difference velocities at
         :attr:`fps`, and passed through HuMoR's encoder: the latents are the posterior means of
-        its transitions, the velocities those of its first frame. Segment starts (segmented
+        its transitions (amortised: offsets from them, 0), the velocities those of its first frame. Segment starts (segmented
         formulation) take the trajectory's state at their frame; :meth:`activate_segments`
         replaces them by the rollout when the horizon reaches them.
 
@@ -551,9 +556,10 @@ class MotionScene:
             root_p, trans_p = params_to_frame(R_w2p, t_w2p, ro, tr, J0)
             joints_p = self.body.joints(rotmat_to_rotvec(root_p), pb, trans_p, shape[:, None])
             states = build_states(trans_p, root_p, pb, joints_p, self.fps)
-            latents = self.motion.infer(states).post_mean
             if self.amortise_latents:  # the posterior mean is added in _roll: the variable starts at 0
-                latents = torch.zeros_like(latents)
+                latents = trans_p.new_zeros(trans_p.shape[0], self.S - 1, self.motion.latent_size)
+            else:
+                latents = self.motion.infer(states).post_mean
             x0 = states.index(slice(None), 0)
         seg = {}
         if self.segment_frames:

@@ -37,7 +37,7 @@ from . import losses
 from .floor import canonical_prior_frames, estimate_floors, floor_to_vector, params_to_frame
 from .horizon import HorizonSchedule
 from .lbfgs import RunLog, run_lbfgs, weighted_total
-from .motion import MotionScene, MotionVars, Prediction, is_finite_prediction
+from .motion import MotionScene, MotionVars, Prediction, is_finite_prediction, represents_trajectory
 from .scene import Chunk, hold_outside
 from .stages import FitState, world_joints
 
@@ -236,7 +236,7 @@ def fit_stage3(
     j2 = world_joints(body, s2)
     floors, floor_index = initial_floors(chunk, j2, s2.root_orient, cfg["floor"])
     amortise = bool(cfg["amortise_latents"])
-    if amortise and not (cfg["segment_frames"] == 1 and cfg["segment_init"] == "trajectory"):
+    if amortise and not represents_trajectory(cfg["segment_frames"], cfg["segment_init"]):
         log.info("amortise_latents applies with segment_frames 1 and segment_init trajectory only: not used here")
         amortise = False
     scene = MotionScene(

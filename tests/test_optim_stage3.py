@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from slahmr.config import step_params
 from slahmr.geometry import rotmat_to_rotvec, rotvec_to_rotmat
 from slahmr.optim import losses
 from slahmr.optim.floor import (
@@ -195,6 +196,17 @@ def test_schedule_follows_the_official_bookkeeping():
     s = HorizonSchedule(30)
     stops = [s.update(i, l) for i, l in enumerate([10.0, 9.0, 8.0, 7.0, 6.0, 5.0, 4.0, 4.0])]
     assert stops == [False] * 7 + [True]
+
+
+def test_whole_track_schedule_and_the_fast_mode_settings():
+    s = HorizonSchedule.from_config(57, {"chunk_size": None, "init_steps": 10, "chunk_steps": 10, "max_chunk_steps": 10})
+    assert s.n_chunks == 1 and all(s.horizon(i) == 57 for i in range(30))
+    cfg = stage3_config(step_params("fit", {"stage3": {"mode": "fast", "fast": {"weights": {"motion_prior": 0.1}}}})["stage3"])
+    assert cfg["schedule"]["chunk_size"] is None and cfg["max_iter"] == 20 and cfg["max_steps"] == 10
+    # fast weights merge over the full mode's: the given one changes, the rest stay
+    assert cfg["weights"]["motion_prior"] == 0.1 and cfg["weights"]["continuity"] == 1000.0 and cfg["weights"]["bone_length"] == 2000.0
+    full = stage3_config(step_params("fit", {"stage3": {}})["stage3"])
+    assert full["weights"]["motion_prior"] == 0.075 and full["schedule"]["chunk_size"] == 10 and full["max_iter"] is None
 
 
 # ---- the scene: one evaluation and its terms ----------------------------------------------

@@ -45,8 +45,12 @@ class HorizonSchedule:
 
     @classmethod
     def from_config(cls, length: int, cfg: Mapping[str, Any]) -> "HorizonSchedule":
+        """From a ``schedule`` config section; ``chunk_size: null`` is the whole length from the first step."""
         keys = ("chunk_size", "init_steps", "chunk_steps", "max_chunk_steps", "min_chunk_steps", "small_change", "neg_change")
-        return cls(length, **{k: cfg[k] for k in keys if k in cfg})
+        kw = {k: cfg[k] for k in keys if k in cfg}
+        if "chunk_size" in kw and kw["chunk_size"] is None:
+            kw["chunk_size"] = max(int(length), 1)
+        return cls(length, **kw)
 
     @property
     def n_chunks(self) -> int:

@@ -265,7 +265,7 @@ $defs:
     additionalProperties: false
     description: "the chunked horizon (official MotionOptimizerChunks and StageOptimizer bookkeeping; docs/optimisation.md)"
     properties:
-      chunk_size: {type: integer, minimum: 1, default: 10, description: frames added to the horizon per advance}
+      chunk_size: {type: [integer, "null"], minimum: 1, default: 10, description: "frames added to the horizon per advance (null: the whole track from the first step)"}
       init_steps: {type: integer, minimum: 0, default: 20, description: steps at the first horizon unless the loss stalls earlier}
       chunk_steps: {type: integer, minimum: 1, default: 20, description: the horizon grows at least every this many steps}
       max_chunk_steps: {type: integer, minimum: 1, default: 20, description: "steps after the last advance before an advance is forced; also the final steps at the full horizon"}
@@ -387,7 +387,7 @@ $defs:
               bone_length: {$ref: "#/$defs/fit_weight", default: 2000.0, description: bone lengths of the regressed joints constant over time}
               contact_vel: {$ref: "#/$defs/fit_weight", default: 100.0, description: joints in contact do not slide}
               contact_height: {$ref: "#/$defs/fit_weight", default: 10.0, description: joints in contact touch the floor}
-              continuity: {$ref: "#/$defs/fit_weight", default: 10000.0, description: "segmented formulation: each segment's predicted end state vs the next segment's start (not an official term)"}
+              continuity: {$ref: "#/$defs/fit_weight", default: 1000.0, description: "segmented formulation: each segment's predicted end state vs the next segment's start (not an official term; 1000: docs/optimisation.md)"}
           schedule:
             $ref: "#/$defs/horizon_schedule"
           floor:
@@ -418,22 +418,40 @@ $defs:
             type: object
             default: {}
             additionalProperties: false
-            description: settings merged over these when mode is fast
+            description: >
+              settings merged over these when mode is fast: the whole track from the first step (no chunked horizon),
+              10 L-BFGS steps of 20 iterations (docs/optimisation.md, Modes)
             properties:
-              max_steps: {type: [integer, "null"], minimum: 1, default: null}
-              max_iter: {type: [integer, "null"], minimum: 1, default: 5}
+              max_steps: {type: [integer, "null"], minimum: 1, default: 10}
+              max_iter: {type: [integer, "null"], minimum: 1, default: 20}
               segment_frames: {type: integer, minimum: 0, default: 1}
+              weights:
+                type: object
+                default: {}
+                additionalProperties: false
+                description: weights merged over `weights` in fast mode
+                properties:
+                  joints2d: {$ref: "#/$defs/fit_weight"}
+                  pose_prior: {$ref: "#/$defs/fit_weight"}
+                  shape_prior: {$ref: "#/$defs/fit_weight"}
+                  motion_prior: {$ref: "#/$defs/fit_weight"}
+                  init_motion_prior: {$ref: "#/$defs/fit_weight"}
+                  joint_consistency: {$ref: "#/$defs/fit_weight"}
+                  bone_length: {$ref: "#/$defs/fit_weight"}
+                  contact_vel: {$ref: "#/$defs/fit_weight"}
+                  contact_height: {$ref: "#/$defs/fit_weight"}
+                  continuity: {$ref: "#/$defs/fit_weight"}
               schedule:
                 type: object
                 default: {}
                 additionalProperties: false
-                description: the fast mode's coarser horizon schedule (same meaning as `schedule`)
+                description: the fast mode's horizon schedule (same meaning as `schedule`)
                 properties:
-                  chunk_size: {type: integer, minimum: 1, default: 25}
-                  init_steps: {type: integer, minimum: 0, default: 5}
-                  chunk_steps: {type: integer, minimum: 1, default: 5}
-                  max_chunk_steps: {type: integer, minimum: 1, default: 5}
-                  min_chunk_steps: {type: integer, minimum: 0, default: 2}
+                  chunk_size: {type: [integer, "null"], minimum: 1, default: null}
+                  init_steps: {type: integer, minimum: 0, default: 10}
+                  chunk_steps: {type: integer, minimum: 1, default: 10}
+                  max_chunk_steps: {type: integer, minimum: 1, default: 10}
+                  min_chunk_steps: {type: integer, minimum: 0, default: 10}
                   small_change: {type: number, default: 20.0}
                   neg_change: {type: number, default: 100.0}
   tracks:

@@ -307,6 +307,11 @@ def test_a_forced_failure_falls_back_to_stage2(start, monkeypatch):
     torch.testing.assert_close(res.state.trans, s2.trans)
     assert res.data_error_px2 > 0 and res.stage2_data_error_px2 >= 0
     assert ((res.contacts >= 0) & (res.contacts <= 1)).all() and res.contacts.abs().sum() > 0
+    # the saved latents are stage 2's posterior means, amortised (variables 0) or not (variables = the means)
+    plain = fit_stage3(chunk, body, prior, tiny_motion(), gmm, s2, _cfg(p, amortise_latents=False, fallback={"data_ratio": 0.0, "slack_px": 0.0}),
+                       p["lbfgs"], p["sigma_px"])
+    assert plain.fallback and res.latents.abs().max() > 0
+    torch.testing.assert_close(res.latents, plain.latents, atol=1e-9, rtol=0)
     # the loss rule: an optimiser that returns a worse point (every frame moved 0.3 m) is rejected
     import slahmr.optim.stage3 as st3
 

@@ -248,10 +248,11 @@ def fit_stage3(
     v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
     e2 = data_error(stage2_data_term(chunk, body, s2, sigma), chunk.keypoints, chunk.mask)
     thr = cfg["contact_height_threshold"]
-    L2 = float("nan")
+    L2, z2 = float("nan"), v0.latents  # z2: the latents of the start (amortised: the posterior means, not the 0 offsets)
     if scene.represents_trajectory:  # the initial variables are stage 2's trajectory exactly
         with torch.no_grad():
-            L2 = float(weighted_total(scene.terms(v0, scene.predict(v0, scene.S), thr), weights))
+            p2 = scene.predict(v0, scene.S)
+            L2, z2 = float(weighted_total(scene.terms(v0, p2, thr), weights)), p2.latents
     flags: list[str] = []
     reason = ""
     run, horizons, slog = RunLog(), [], []
@@ -283,7 +284,7 @@ def fit_stage3(
         contacts = teacher_forced_contacts(motion, scene, v0, s2.trans, s2.root_orient, s2.pose_body)
         state = s2
         joints, mask, floors_out = j2, chunk.mask.clone(), v0.floors
-        latents = v0.latents.detach()
+        latents = z2.detach()
     else:
         state, joints, contacts, mask = result_from_prediction(scene, v, p)
         floors_out = v.floors.detach()

@@ -1,7 +1,7 @@
 """Is the camera scale determined on a sequence? Stage 3's objective with alpha frozen on a grid.
 
     PYTHONPATH=src python bench/scale_profile.py work/demo/cross2 --alphas 2.2,3.2,3.675 \\
-        --steps 150 [--free] [--gt work/synth/demo/cross2/gt.npz] [--priors JSON]
+        --steps 150 [--free] [--gt work/synth/demo/cross2/gt.npz] [--priors JSON] [--nll quadratic]
 
 Starts from the sequence's ``shot-0/stage2.h5`` exactly as ``slahmr fit --stage 3`` does (the
 default formulation and weights of ``steps.fit.stage3``, the configured priors' defaults), sets
@@ -52,6 +52,8 @@ def main() -> None:
     ap.add_argument("--free", action="store_true", help="also run from stage 2's alpha with alpha optimised")
     ap.add_argument("--gt", type=Path, default=None, help="synthetic ground truth (gt.npz); default: none")
     ap.add_argument("--priors", default="{}", help='the priors section as JSON, e.g. \'{"motion": "my/motion_prior.pt", "init_gmm": "my/init_state_gmm.npz"}\'')
+    ap.add_argument("--nll", choices=("full", "quadratic"), default="full",
+                    help="quadratic: a diagnostic objective without the NLL's log-variance part (not a pipeline option)")
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -60,6 +62,10 @@ def main() -> None:
     p = step_params("fit", {})
     cfg = stage3_config(p["stage3"])
     weights = {k: float(w) for k, w in cfg["weights"].items()}
+    if a.nll == "quadratic":  # what the scale would be without the prior's confidence reward
+        from slahmr.optim import motion as motion_module
+
+        motion_module.motion_prior_nll = lambda z, mean, var: 0.5 * ((z - mean) ** 2 / var).sum(-1)
     priors = json.loads(a.priors)
     body, prior = load_models({}, priors, torch.float32)
     motion, init_gmm, desc = load_motion_models(priors, torch.float32)
@@ -68,7 +74,7 @@ def main() -> None:
     floors, floor_index = initial_floors(chunk, world_joints(body, s2), s2.root_orient, cfg["floor"])
     gt = np.load(a.gt) if a.gt is not None else None
     match = artifacts.read(shot / "evaluate.h5", "evaluate")["match"] if gt is not None else None
-    print(f"sequence={d} tracks={chunk.B} frames={chunk.T} stage2_alpha={float(s2.log_alpha.exp()):.4f} motion_prior={desc!r}")
+    print(f"sequence={d} tracks={chunk.B} frames={chunk.T} stage2_alpha={float(s2.log_alpha.exp()):.4f} motion_prior={desc!r} nll={a.nll}")
 
     runs = [(float(x), False) for x in a.alphas.split(",") if x.strip()]
     if a.free:

@@ -79,15 +79,16 @@ def main() -> None:
     runs = [(float(x), False) for x in a.alphas.split(",") if x.strip()]
     if a.free:
         runs.append((float(s2.log_alpha.exp()), True))
+    scene = MotionScene(
+        chunk, body, prior, motion, init_gmm, floor_index, fps=cfg["fps"], sigma=p["sigma_px"], segment_frames=cfg["segment_frames"],
+        segment_init=cfg["segment_init"], anchor_scale=cfg["anchor_scale"], amortise_latents=cfg["amortise_latents"],
+    )
+    thr = float(cfg["contact_height_threshold"])
     for alpha, free in runs:
-        scene = MotionScene(
-            chunk, body, prior, motion, init_gmm, floor_index, fps=cfg["fps"], sigma=p["sigma_px"], segment_frames=cfg["segment_frames"],
-            segment_init=cfg["segment_init"], anchor_scale=cfg["anchor_scale"], amortise_latents=cfg["amortise_latents"],
-        )
+        # init_vars also resets the anchored scale's reference to stage 2's alpha, so the scene serves every run
         v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
         v0.log_alpha = torch.tensor(math.log(alpha), dtype=v0.log_alpha.dtype)
         v, params = v0.leaves(free)
-        thr = float(cfg["contact_height_threshold"])
         t0 = time.perf_counter()
         run = run_lbfgs(
             params, lambda: scene.terms(v, scene.predict(v, scene.S), thr), weights, a.steps, desc=f"alpha {alpha:.3f}",
@@ -96,8 +97,8 @@ def main() -> None:
         )
         with torch.no_grad():
             pr = scene.predict(v, scene.S)
-            terms = weighted(scene.terms(v, pr, thr), weights)
-            total = float(weighted_total(scene.terms(v, pr, thr), weights))
+            raw = scene.terms(v, pr, thr)
+            terms, total = weighted(raw, weights), float(weighted_total(raw, weights))
             _, joints, _, mask = result_from_prediction(scene, v, pr)
         line = [f"alpha={float(v.log_alpha.detach().exp()):.4f}", f"free={int(free)}", f"steps={run.steps}", f"seconds={time.perf_counter() - t0:.0f}", f"total={total:.2f}"]
         line += [f"{k}={x:.2f}" for k, x in terms.items() if x]

@@ -25,13 +25,13 @@ def test_workflow_schema_is_the_package_schema():
 @pytest.mark.parametrize(
     "cfg,msg",
     [
-        ({"bogus": 1}, "'bogus' was unexpected"),
+        ({"bogus": 1}, "unknown key 'bogus'"),
         ({"datasets": [{"name": "x y", "type": "video", "root": "."}]}, "datasets.0.name"),
         ({"datasets": [{"name": "x", "type": "mp4"}]}, "datasets.0.type"),
         ({"datasets": [{"type": "video"}]}, "'name' is a required property"),
         ({"steps": {"frames": {"fps": 0}}}, "steps.frames.fps"),
         ({"steps": {"frames": {"start": "2"}}}, "steps.frames.start"),
-        ({"steps": {"frames": {"typo": 1}}}, "'typo' was unexpected"),
+        ({"steps": {"frames": {"typo": 1}}}, "unknown key 'typo'"),
         ({"seed": "zero"}, "seed"),
     ],
 )
@@ -70,7 +70,7 @@ def _with_override(steps: dict) -> dict:
     [
         ({"frames": {"fps": -2}}, r"datasets\[c\]\.steps\.frames: fps: -2 is less than or equal to the minimum of 0"),
         ({"cameras": {"threads": 0}}, r"datasets\[c\]\.steps\.cameras: threads: 0 is less than the minimum of 1"),
-        ({"tracks": {"typo": 1}}, r"datasets\[c\]\.steps\.tracks: .*'typo' was unexpected"),
+        ({"tracks": {"typo": 1}}, r"datasets\[c\]\.steps\.tracks: unknown key 'typo'"),
         ({"frame": {"fps": 30}}, r"datasets\[c\]\.steps\.frame: unknown step; known: \['cameras', "),
         ({"mocap": {"fps": 30}}, r"datasets\[c\]\.steps\.mocap: mocap runs once for all datasets"),
     ],

@@ -38,7 +38,7 @@ def test_defaults():
         ({"pose": "/no/vposer_v1_0"}, r"priors\.pose: /no/vposer_v1_0 does not exist"),
         ({"motion": "gmm"}, r"priors\.motion: 'gmm' is not a choice here"),
         ({"pose": "open"}, r"priors\.pose: 'open' is not a choice here"),
-        ({"bogus": "x"}, "'bogus' was unexpected"),
+        ({"bogus": "x"}, "unknown key 'bogus'"),
         ({"motion": ""}, "priors.motion"),
     ],
 )

@@ -12,7 +12,7 @@ from conftest import REPO, write_video
 from slahmr import artifacts
 
 
-def test_killed_run_resumes_without_corrupt_artifacts(tmp_path):
+def test_resume_killed_frames_job_without_unlock(tmp_path):
     vids = tmp_path / "videos"
     write_video(vids / "long.mp4", n=900, w=640, h=480)  # takes a few seconds to extract
     cfg = {"work_dir": str(tmp_path / "work"), "datasets": [{"name": "v", "type": "video", "root": str(vids)}]}
@@ -34,9 +34,11 @@ def test_killed_run_resumes_without_corrupt_artifacts(tmp_path):
     os.killpg(p.pid, signal.SIGKILL)  # kill Snakemake and its job mid-write
     p.wait()
     assert not out.exists() and not (frames_dir / "frames").exists()  # nothing looks complete
-    # a hard kill leaves Snakemake's lock behind: unlock once, then the default profile reruns the incomplete job
-    subprocess.run([*cmd, "--unlock"], cwd=REPO, capture_output=True, check=True)
+    # a hard kill leaves Snakemake's lock behind; the same command again removes it (slahmr.runlock)
+    # and the default profile reruns the incomplete job: no --unlock by hand
+    assert list((REPO / ".snakemake" / "locks").glob("*.lock"))
     rerun = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
     assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert "stale Snakemake lock" in rerun.stderr and "IncompleteFilesException" not in rerun.stderr
     art = artifacts.read(out, "frames")
     assert art.dims["N"] == 900 and len(list((frames_dir / "frames").glob("*.jpg"))) == 900

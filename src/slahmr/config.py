@@ -8,6 +8,7 @@ one dataset (the dataset's ``steps`` overrides merged over the global ``steps`` 
 from __future__ import annotations
 
 import copy
+import difflib
 import functools
 import json
 from collections.abc import Mapping
@@ -61,14 +62,30 @@ def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
     instance = copy.deepcopy(instance)
     full = sub_schema if sub_schema is schema() else {"$defs": schema()["$defs"], **sub_schema}
     v = _Validator(full)
-    errors = sorted(v.iter_errors(instance), key=lambda e: list(e.absolute_path))
+    errors = list(v.iter_errors(instance))
     if errors:
-        msgs = []
-        for e in errors[:5]:
-            loc = ".".join(str(p) for p in e.absolute_path) or "(top level)"
-            msgs.append(f"{where}: {loc}: {e.message}")
-        raise _invalid(msgs)
+        first = jsonschema.exceptions.best_match(errors)
+        loc = ".".join(str(p) for p in first.absolute_path)
+        msg = f"{where}: {loc + ': ' if loc else ''}{_describe(first)}"
+        if len(errors) > 1:
+            msg += f" (and {len(errors) - 1} more)"
+        raise _invalid([msg])
     return instance
+
+
+def _describe(e: jsonschema.ValidationError) -> str:
+    """One line for a schema error: what is wrong and what is allowed (no schema dump)."""
+    if e.validator == "additionalProperties" and isinstance(e.instance, Mapping):
+        allowed = sorted((e.schema.get("properties") or {}))
+        unknown = sorted(k for k in e.instance if k not in allowed)
+        hints = [f"did you mean {m[0]!r} for {k!r}?" for k in unknown if (m := difflib.get_close_matches(str(k), allowed, 1))]
+        return (f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
+                f"allowed: {', '.join(allowed)}" + (f"; {' '.join(hints)}" if hints else ""))
+    if e.validator == "enum" and isinstance(e.instance, str):
+        m = difflib.get_close_matches(e.instance, [str(x) for x in e.validator_value], 1)
+        return f"{e.instance!r} is not one of {list(e.validator_value)}" + (f"; did you mean {m[0]!r}?" if m else "")
+    text = e.message if len(e.message) <= 300 else e.message[:300] + " ..."
+    return text
 
 
 def _invalid(msgs: list[str]) -> ConfigError:
@@ -97,7 +114,9 @@ def _check_dataset_steps(config: Mapping[str, Any], ds: Mapping[str, Any], where
     for step in ds["steps"]:
         loc = f"{where}: datasets[{ds['name']}].steps.{step}"
         if step not in known:
-            raise _invalid([f"{loc}: unknown step; known: {sorted(set(known) - set(GLOBAL_STEPS))}"])
+            allowed = sorted(set(known) - set(GLOBAL_STEPS))
+            m = difflib.get_close_matches(step, allowed, 1)
+            raise _invalid([f"{loc}: unknown step; known: {allowed}" + (f"; did you mean {m[0]!r}?" if m else "")])
         if step in GLOBAL_STEPS:
             raise _invalid([f"{loc}: {step} runs once for all datasets and has no per-dataset parameters; set steps.{step}"])
         dataset_step_params(config, step, ds["name"], where=where)

@@ -18,9 +18,8 @@ def run_schema(args) -> int:
     if args.markdown:
         print(artifacts.markdown(), end="")
         return 0
-    for name, s in artifacts.schemas().items():
-        if args.step and name != args.step:
-            continue
+    chosen = {args.step: artifacts.get_schema(args.step)} if args.step else artifacts.schemas()  # unknown: ArtifactError
+    for name, s in chosen.items():
         print(f"{name}.h5  v{s.version}: {s.doc}")
         for f in s.fields:
             print(f"  {f.name:<28} {f.dtype:<8} {artifacts._fmt_shape(f.shape):<16} {f.unit:<6} {f.doc}")

@@ -2,14 +2,21 @@
 import os
 import re
 
-from snakemake.utils import validate
+from snakemake.exceptions import WorkflowError
 
+from slahmr import SlahmrError
 from slahmr.pipeline import FIT_STAGES, Plan
+from slahmr.runlock import release_stale_locks
 
 
-validate(config, schema="../schemas/config.schema.yaml")
+if workflow.is_main_process and getattr(workflow.execution_settings, "lock", True):
+    release_stale_locks(os.getcwd())  # a killed run's Snakemake locks (slahmr.runlock)
 
-PLAN = Plan(config)
+try:  # validates against src/slahmr/schemas/config.schema.yaml: one line per error, not a schema dump
+    PLAN = Plan(config)
+except SlahmrError as e:
+    raise WorkflowError(str(e)) from None
+config.update(PLAN.config)  # defaults filled
 WORK = str(PLAN.work_dir)
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .. import ConfigError, InputError
+from ..frames import IMAGE_EXTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .ground_truth import GroundTruth
@@ -43,6 +44,21 @@ KEYPOINT_FORMATS = ("vitpose_pkl", "track_preds_json", "openpose_json", "posetra
 def sanitize_name(name: str) -> str:
     """A sequence name safe for paths and shell commands (other characters become ``_``)."""
     return re.sub(r"[^A-Za-z0-9_.+-]", "_", name)
+
+
+def check_name(kind: str, name: str, where: str) -> str:
+    """``name`` if it can be one folder of the work layout, else InputError.
+
+    A dataset or sequence name becomes a folder (``work/<dataset>/<seq>/``): it must match
+    :data:`SEQ_PATTERN` (no ``/`` or other separators) and must not be ``.``/``..`` or start with
+    a dot (``...mp4`` would be the sequence ``..`` and write into the dataset's parent folder).
+    """
+    if not re.fullmatch(SEQ_PATTERN, name) or name.startswith("."):
+        raise InputError(
+            f"{where}: {kind} name {name!r} cannot be a folder name (allowed: letters, digits and _ . + -, "
+            "not starting with a dot); rename the source"
+        )
+    return name
 
 
 @dataclass(frozen=True)
@@ -184,6 +200,10 @@ class Adapter(ABC):
     def sequences(self) -> list[Sequence]:
         if self._seqs is None:
             seqs = self.discover()
+            for s in seqs:
+                check_name("sequence", s.name, f"dataset {self.name!r}: {s.frames}")
+            if not seqs:
+                raise self._no_sequences()
             wanted = self.spec.get("sequences")
             if wanted:
                 by_name = {s.name: s for s in seqs}
@@ -248,8 +268,23 @@ class Adapter(ABC):
         return None
 
     def _require_root(self) -> None:
+        if self.root.is_file():
+            raise InputError(f"dataset {self.name!r}: root {self.root} is a file, not a folder; set root to the folder that holds the dataset")
         if not self.root.is_dir():
             raise InputError(f"dataset {self.name!r}: root folder {self.root} not found")
+
+    def _no_sequences(self) -> InputError:
+        """The error for a dataset without any sequence, saying what the root holds instead."""
+        root = self.root
+        files = [c for c in root.iterdir()] if root.is_dir() else []
+        if not files:
+            what = "the folder is empty"
+        elif any(c.is_file() and c.suffix.lower() in IMAGE_EXTS for c in files):
+            what = ("it holds images itself, so it is one sequence's image folder: set root to its parent folder "
+                    "(one sub-folder per sequence)")
+        else:
+            what = f"it holds {', '.join(sorted(c.name for c in files)[:5])}{' ...' if len(files) > 5 else ''}"
+        return InputError(f"dataset {self.name!r} (type {self.type}): no sequence found under {root}: {what} (layouts: docs/datasets.md)")
 
 
 def find_official_outputs(base: Path, seq: str, splits: tuple[str, ...] = ("",)) -> tuple[DataSource | None, Path | None]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .. import InputError
 from ..frames import IMAGE_EXTS, VIDEO_EXTS, natural_key
 from . import register
 from .base import Adapter, Sequence, find_official_outputs, sanitize_name
@@ -38,24 +39,36 @@ class VideoAdapter(Adapter):
         self._require_root()
         official = (self.root / "videos").is_dir() or (self.root / "images").is_dir()
         seqs: dict[str, Sequence] = {}
+        raw_names: dict[str, str] = {}  # sequence name -> the file/folder name it was cleaned from
         fps = self.options.get("fps")
+
+        def add(raw: str, seq: Sequence, replaces_same_raw: bool = False) -> None:
+            """One sequence per cleaned name: two sources that clean to one name are an error, except
+            ``images/<seq>/`` over ``videos/<seq>.mp4`` of the same raw name (the official layout)."""
+            old = seqs.get(seq.name)
+            if old is not None and not (replaces_same_raw and raw_names[seq.name] == raw):
+                raise InputError(
+                    f"dataset {self.name!r}: {old.frames} and {seq.frames} both become sequence {seq.name!r} "
+                    "(names are cleaned to letters, digits and _ . + -); rename one of them"
+                )
+            seqs[seq.name], raw_names[seq.name] = seq, raw
+
         if official:
             vids = self.root / "videos"
             for v in sorted(vids.glob("*"), key=lambda p: natural_key(p.name)) if vids.is_dir() else []:
                 if v.suffix.lower() in VIDEO_EXTS:
-                    seqs[sanitize_name(v.stem)] = Sequence(sanitize_name(v.stem), v, extra=self._official_extra(v.stem))
+                    add(v.stem, Sequence(sanitize_name(v.stem), v, extra=self._official_extra(v.stem)))
             img_root = self.root / "images"
             for d in sorted(img_root.iterdir(), key=lambda p: natural_key(p.name)) if img_root.is_dir() else []:
                 if _is_image_folder(d):
                     n = sanitize_name(d.name)
-                    seqs[n] = Sequence(n, d, fps=fps, n_frames=_count_images(d), extra=self._official_extra(d.name))
+                    add(d.name, Sequence(n, d, fps=fps, n_frames=_count_images(d), extra=self._official_extra(d.name)), True)
         else:
             for p in sorted(self.root.iterdir(), key=lambda p: natural_key(p.name)):
                 if p.is_file() and p.suffix.lower() in VIDEO_EXTS:
-                    seqs.setdefault(sanitize_name(p.stem), Sequence(sanitize_name(p.stem), p))
+                    add(p.stem, Sequence(sanitize_name(p.stem), p))
                 elif _is_image_folder(p):
-                    n = sanitize_name(p.name)
-                    seqs[n] = Sequence(n, p, fps=fps, n_frames=_count_images(p))
+                    add(p.name, Sequence(sanitize_name(p.name), p, fps=fps, n_frames=_count_images(p)))
         return list(seqs.values())
 
     def _official_extra(self, stem: str) -> dict:

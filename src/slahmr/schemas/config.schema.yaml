@@ -19,6 +19,16 @@ properties:
     type: integer
     default: 0
     description: global random seed; every step derives its own generator from it
+  trust_pickles:
+    type: boolean
+    default: false
+    description: >
+      Python pickles can run code when they are loaded. slahmr reads checkpoints (torch.load
+      weights_only), SMPL model pickles and 3DPW / EgoBody pickles with restricted unpicklers
+      that only build arrays; a file that needs more is refused, naming the file. true lets the
+      steps load such files with full unpickling (only for files you trust). PHALP / 4D-Humans
+      joblib pkls always need full unpickling (their format); only the tracks and keypoints steps
+      read them, never the configuration check or a dry run. Same as SLAHMR_TRUST_PICKLES=1.
   datasets:
     type: array
     default: []
@@ -93,8 +103,10 @@ $defs:
     properties:
       name:
         type: string
-        pattern: "^[A-Za-z0-9_.-]+$"
-        description: used in every path of the dataset's artifacts
+        pattern: "^(?![.])[A-Za-z0-9_.-]+$"
+        description: >
+          used in every path of the dataset's artifacts (work/<name>/, results/<name>/): letters,
+          digits and _ . -, not starting with a dot (so never . or ..)
       type:
         enum: [video, generic, egobody, posetrack, 3dpw, synth]
       root:

@@ -219,7 +219,7 @@ def test_pickles_without_chumpy_and_nothing_else(tmp_path, files):
     assert SMPLBody.from_files(tmp_path, "smpl", gender="male").num_shape == 10
     with open(tmp_path / "evil.pkl", "wb") as fh:
         pickle.dump(dict(arrays, f=_Evil()), fh, protocol=2)
-    with pytest.raises(InputError, match=r"unexpected object (__builtin__|builtins)\.print"):
+    with pytest.raises(InputError, match=r"holds (__builtin__|builtins)\.print, which slahmr does not unpickle"):
         read_model_file(tmp_path / "evil.pkl")
 
 

@@ -57,9 +57,13 @@ def test_official_files_are_refused_with_anny(files):
     # the shipped open initial-state GMM (the default) is trained for anny: refused with SMPL
     with pytest.raises(ConfigError, match=r"priors\.init_gmm: the open init_gmm prior .* not 'smpl'"):
         check_prior_body({"motion": files["official"]}, "smpl")
-    # validate_config applies the rule; without a body section the backend is the default, anny
+    # validate_config never opens a checkpoint (a dry run unpickles nothing, issue 21); the fit steps
+    # apply the rule when they load the priors (check_priors reads it); without a body section: anny
+    validate_config({"priors": {"motion": files["official"]}})
     with pytest.raises(ConfigError, match="not 'anny'"):
-        validate_config({"priors": {"motion": files["official"]}})
+        check_priors(validate_config({"priors": {"motion": files["official"]}})["priors"], "anny")
+    with pytest.raises(ConfigError, match=r"priors\.init_gmm: the official HuMoR initial-state GMM"):
+        validate_config({"priors": {"init_gmm": files["gmm"]}})  # an .npz without pickles is still checked
 
 
 def test_own_checkpoints_follow_their_record(files):

@@ -56,6 +56,8 @@ def build_parser(command: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"slahmr {command}", description=desc)
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    parser.add_argument("--trust-pickles", action="store_true",
+                        help="load pickles that need full unpickling (can run code; only files you trust): slahmr.safe_pickle")
     name = command.replace("-", "_")
     if hasattr(module, f"add_{name}_arguments"):  # a module with several commands (tools_cli)
         add, run = getattr(module, f"add_{name}_arguments"), getattr(module, f"run_{name}")
@@ -81,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser(command)
     args = parser.parse_args(argv[1:])
     _setup_logging(-1 if args.quiet else args.verbose)
+    if args.trust_pickles:
+        os.environ["SLAHMR_TRUST_PICKLES"] = "1"  # slahmr.safe_pickle.TRUST_ENV (not imported: keeps start-up cheap)
     try:
         result = args._run(args)
     except SlahmrError as e:

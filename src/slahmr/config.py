@@ -100,12 +100,14 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict:
 
     Beyond the schema: every dataset's ``steps`` overrides, merged over the global ``steps``, must
     fit the step's schema (as :func:`dataset_step_params` resolves them later); the files named in
-    ``priors`` must exist and fit ``body.backend``.
+    ``priors`` must exist and fit ``body.backend`` (a configured motion checkpoint is not opened
+    here: the fit steps check it when they load it).
     """
     out = _validate(dict(config), schema(), where)
     for ds in out["datasets"]:
         _check_dataset_steps(out, ds, where)
-    check_priors(out.get("priors", {}), (out.get("body") or {}).get("backend", "anny"), where=f"{where}: priors")
+    check_priors(out.get("priors", {}), (out.get("body") or {}).get("backend", "anny"), where=f"{where}: priors",
+                 read_checkpoints=False)  # never unpickle at start-up: the fit steps check the checkpoint
     return out
 
 

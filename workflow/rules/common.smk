@@ -7,6 +7,7 @@ from snakemake.exceptions import WorkflowError
 from slahmr import SlahmrError
 from slahmr.pipeline import FIT_STAGES, Plan
 from slahmr.runlock import release_stale_locks
+from slahmr.safe_pickle import TRUST_ENV
 
 
 if workflow.is_main_process and getattr(workflow.execution_settings, "lock", True):
@@ -17,6 +18,8 @@ try:  # validates against src/slahmr/schemas/config.schema.yaml: one line per er
 except SlahmrError as e:
     raise WorkflowError(str(e)) from None
 config.update(PLAN.config)  # defaults filled
+if config["trust_pickles"]:
+    os.environ[TRUST_ENV] = "1"  # the jobs' opt-in to full unpickling (slahmr.safe_pickle)
 WORK = str(PLAN.work_dir)
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"

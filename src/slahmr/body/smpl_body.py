@@ -5,7 +5,8 @@
   ``J_regressor (52,6890)``, ``kintree_table (2,52)``, ``weights (6890,52)``, ``f (13776,3)``.
 * ``smpl``: the gendered SMPL ``.pkl`` models (10 betas, 24 joints; EgoBody / 3DPW ground truth),
   read with latin1 encoding and without chumpy (chumpy arrays are unpickled into stand-ins and
-  their ``x`` array is taken; nothing but numpy/scipy objects may appear in the file).
+  their ``x`` array is taken; only an exact list of numpy / scipy.sparse globals may appear in the
+  file: :mod:`slahmr.safe_pickle`).
 
 The body pose drives joints 1..21; the hand joints (SMPL-H 22..51, SMPL 22..23) stay at the
 identity, so their skinning weights are merged into the wrists and their pose features are zero:
@@ -24,14 +25,14 @@ because the detector's hips (ViTPose, mapped to OpenPose 9/12) are not SMPL's hi
 from __future__ import annotations
 
 import logging
-import pickle
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from .. import ConfigError, InputError
+from .. import ConfigError, InputError, safe_pickle
+from ..safe_pickle import NUMPY_GLOBALS
 from .base import BodyModel, BodyOutput, keypoint_layout, local_rotmats
 from .kinematics import forward_kinematics
 from .lbs import blend_shapes, merge_weights, pose_features, resynthesise_hips, rigid_transforms, skin
@@ -85,8 +86,10 @@ def resolve_model_file(model_path: str | Path | None, backend: str, gender: str 
     raise InputError(f"{p}: body model file not found")
 
 
-_PICKLE_ALLOWED = ("numpy", "scipy.sparse", "copy_reg", "copyreg", "_codecs")
-_PICKLE_BUILTINS = frozenset({"object", "set", "frozenset", "dict", "list", "tuple", "slice", "complex", "bytearray"})
+# exact globals an SMPL pickle may name: numpy arrays (slahmr.safe_pickle) and SMPL's sparse J_regressor
+_PICKLE_ALLOWED = NUMPY_GLOBALS | frozenset(
+    (f"scipy.sparse{sub}", cls) for sub in (".csc", "._csc", ".csr", "._csr") for cls in ("csc_matrix", "csr_matrix")
+)
 
 
 class _ChumpyStandIn:
@@ -99,18 +102,9 @@ class _ChumpyStandIn:
         self.__dict__.update(state if isinstance(state, dict) else {"_state": state})
 
 
-class _ModelUnpickler(pickle.Unpickler):
-    """Unpickles SMPL files with numpy/scipy objects only; chumpy classes become stand-ins."""
-
-    def find_class(self, module, name):
-        root = module.split(".")[0]
-        if root == "chumpy":
-            return type(name, (_ChumpyStandIn,), {})
-        if module in ("builtins", "__builtin__") and name in _PICKLE_BUILTINS:
-            return super().find_class(module, name)
-        if any(module == m or module.startswith(m + ".") for m in _PICKLE_ALLOWED):
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"unexpected object {module}.{name} in a body-model pickle")
+def _chumpy_stand_in(module: str, name: str) -> type | None:
+    """chumpy classes become stand-ins (chumpy is not needed, and none of its code runs)."""
+    return type(name, (_ChumpyStandIn,), {}) if module.split(".")[0] == "chumpy" else None
 
 
 def _as_array(value, path: Path, key: str) -> np.ndarray:
@@ -138,11 +132,10 @@ def read_model_file(path: str | Path) -> dict[str, np.ndarray]:
             with np.load(path, allow_pickle=False) as z:
                 raw = {k: z[k] for k in z.files}
         else:
-            with open(path, "rb") as fh:
-                raw = _ModelUnpickler(fh, encoding="latin1").load()
+            raw = safe_pickle.load(path, "body model file", _PICKLE_ALLOWED, _chumpy_stand_in)
     except FileNotFoundError:
         raise InputError(f"{path}: body model file not found") from None
-    except (OSError, ValueError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as e:
+    except (OSError, ValueError) as e:
         raise InputError(f"{path}: not a readable body model file ({type(e).__name__}: {e})") from None
     if not isinstance(raw, dict):
         raise InputError(f"{path}: expected a dict of arrays, found {type(raw).__name__}")

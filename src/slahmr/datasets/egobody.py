@@ -26,12 +26,11 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import pickle
 from pathlib import Path
 
 import numpy as np
 
-from .. import InputError
+from .. import InputError, safe_pickle
 from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
@@ -185,8 +184,7 @@ class EgoBodyAdapter(Adapter):
             f = d / _frame_id(name) / "000.pkl"
             if not f.is_file():
                 continue
-            with open(f, "rb") as fh:
-                p = pickle.load(fh)
+            p = safe_pickle.load(f, "EgoBody SMPL-X fit", encoding="ASCII")
             try:
                 ro[0, t] = np.asarray(p["global_orient"]).reshape(3)
                 pb[0, t] = np.asarray(p["body_pose"]).reshape(-1, 3)[:21]

@@ -3,7 +3,7 @@
 Under ``root``:
 
 * ``imageFiles/<seq>/image_<idx:05d>.jpg``: the frames (30 fps);
-* ``sequenceFiles/<split>/<seq>.pkl`` (pickle, latin1; option ``split``, default test) with, per
+* ``sequenceFiles/<split>/<seq>.pkl`` (pickle, latin1, numpy arrays only; option ``split``, default test) with, per
   person m of M: ``poses`` (T, 72) SMPL axis-angle, ``trans`` (T, 3), ``betas`` (>= 10,),
   ``poses2d`` (T, 3, 18) OpenPose COCO-18 channel-first, ``campose_valid`` (T,), ``genders``
   ('m'/'f'); and ``cam_intrinsics`` (3, 3), ``cam_poses`` (T, 4, 4) world-to-camera, optional
@@ -19,12 +19,11 @@ EgoBody (sequences of at most 100 frames have none unless ``short_sequences: who
 from __future__ import annotations
 
 import functools
-import pickle
 from pathlib import Path
 
 import numpy as np
 
-from .. import InputError
+from .. import InputError, safe_pickle
 from ..frames import natural_key
 from . import register
 from .base import Adapter, DataSource, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
@@ -35,14 +34,12 @@ _REQUIRED = ("poses", "trans", "betas", "poses2d", "campose_valid", "cam_intrins
 
 @functools.lru_cache(maxsize=4)
 def load_sequence_pkl(path: Path) -> dict:
-    """A 3DPW sequence file (pickle, latin1), with its required keys checked."""
-    try:
-        with open(path, "rb") as f:
-            d = pickle.load(f, encoding="latin1")
-    except FileNotFoundError:
-        raise InputError(f"{path}: 3DPW sequence file not found") from None
-    except (pickle.UnpicklingError, EOFError, ValueError) as e:
-        raise InputError(f"{path}: not a readable pickle: {e}") from None
+    """A 3DPW sequence file (pickle, latin1), with its required keys checked.
+
+    Read with the restricted unpickler (numpy arrays and containers: :mod:`slahmr.safe_pickle`),
+    never with full unpickling: the workflow reads the intrinsics while it is planned (a dry run).
+    """
+    d = safe_pickle.load(path, "3DPW sequence file", trust=False)
     if not isinstance(d, dict):
         raise InputError(f"{path}: expected a dict")
     missing = [k for k in _REQUIRED if k not in d]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import pickle
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -12,18 +13,19 @@ from typing import Any
 import numpy as np
 import torch
 
-from .. import InputError
+from .. import InputError, safe_pickle
 
 log = logging.getLogger(__name__)
 
 
-def torch_load(path: str | Path, mmap: bool = False) -> Any:
-    """``torch.load`` on CPU, tensors only where possible.
+def torch_load(path: str | Path, mmap: bool = False, trust: bool | None = None) -> Any:
+    """``torch.load`` on CPU with ``weights_only=True`` (PyTorch's restricted unpickler: tensors,
+    containers, numbers; no code runs).
 
-    Checkpoints written by older training scripts may pickle NumPy scalars next to the weights
-    (e.g. a best validation loss); those are read with full unpickling, which is only done for
-    a file the user configured, and logged. ``mmap=True`` maps the tensors lazily (cheap reads of
-    a large checkpoint's metadata); files in the legacy non-zip format are read in full.
+    A checkpoint that needs more (older training scripts pickled e.g. NumPy scalars next to the
+    weights) is refused with an InputError naming the file and the global, unless ``trust`` (None:
+    the ``trust_pickles`` opt-in, :func:`slahmr.safe_pickle.trusted`) allows full unpickling.
+    ``mmap=True`` maps the tensors lazily; files in the legacy non-zip format are read in full.
     """
     path = Path(path)
     if not path.is_file():
@@ -35,8 +37,14 @@ def torch_load(path: str | Path, mmap: bool = False) -> Any:
             if not mmap:
                 raise
             return torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
-        log.info("%s: holds non-tensor Python objects; loading it with full unpickling (a file you configured)", path)
+    except pickle.UnpicklingError as e:
+        if not (safe_pickle.trusted() if trust is None else trust):
+            if m := re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e)):
+                raise InputError(safe_pickle.refusal(path, "checkpoint", m.group(1))) from None
+            why = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()[0]
+            raise InputError(f"{path}: not a readable PyTorch checkpoint ({why}); a checkpoint that needs full "
+                             "unpickling loads only with trust_pickles: true") from None
+        log.warning("%s: holds non-tensor Python objects; loading it with full unpickling (trust_pickles)", path)
     except (RuntimeError, EOFError, OSError) as e:
         raise InputError(f"{path}: not a readable PyTorch checkpoint ({e})") from None
     try:

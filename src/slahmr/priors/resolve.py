@@ -83,12 +83,16 @@ def prior_backends(which: str, setting: str) -> tuple[tuple[str, ...], str]:
     return tuple(meta.get("body_backends", BODY_BACKENDS)), f"{path} (trained for {meta.get('body_backends', 'any backend')})"
 
 
-def check_prior_body(priors: Mapping[str, Any], body_backend: str, where: str = "priors") -> None:
+def check_prior_body(priors: Mapping[str, Any], body_backend: str, where: str = "priors",
+                     read_checkpoints: bool = True) -> None:
     """Refuse motion / init-state priors that do not fit the body backend.
 
     Args:
         priors: the ``priors`` section (missing keys take :data:`DEFAULTS`).
         body_backend: ``body.backend`` (anny, smplh or smpl).
+        read_checkpoints: read a configured motion checkpoint to learn its backends. The
+            configuration check passes False (it never opens a checkpoint: a dry run must not
+            unpickle anything); the fit steps check it when they load the priors.
     Raises:
         ConfigError, e.g. for the official HuMoR checkpoint with the anny backend.
     """
@@ -96,6 +100,8 @@ def check_prior_body(priors: Mapping[str, Any], body_backend: str, where: str = 
         raise ConfigError(f"body.backend: {body_backend!r} is not one of {list(BODY_BACKENDS)}")
     for which in ("motion", "init_gmm"):
         setting = priors.get(which, DEFAULTS[which])
+        if which == "motion" and setting != OPEN and not read_checkpoints:
+            continue
         try:
             backends, desc = prior_backends(which, setting)
         except InputError as e:
@@ -107,8 +113,10 @@ def check_prior_body(priors: Mapping[str, Any], body_backend: str, where: str = 
             )
 
 
-def check_priors(priors: Mapping[str, Any], body_backend: str = "anny", where: str = "priors") -> None:
-    """Validate the ``priors`` section beyond the schema: given paths exist, and fit the backend."""
+def check_priors(priors: Mapping[str, Any], body_backend: str = "anny", where: str = "priors",
+                 read_checkpoints: bool = True) -> None:
+    """Validate the ``priors`` section beyond the schema: given paths exist, and fit the backend
+    (a configured motion checkpoint only with ``read_checkpoints``: :func:`check_prior_body`)."""
     for which, setting in priors.items():
         if which not in DEFAULTS:
             continue
@@ -121,7 +129,7 @@ def check_priors(priors: Mapping[str, Any], body_backend: str = "anny", where: s
             raise ConfigError(f"{where}.{which}: {path} does not exist")
         if which == "pose" and not path.is_dir() and path.suffix != ".npz":
             raise ConfigError(f"{where}.pose: {path} is neither a vposer_v1_0 folder nor a pose-GMM .npz")
-    check_prior_body(priors, body_backend, where)
+    check_prior_body(priors, body_backend, where, read_checkpoints)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import json
 import logging
@@ -55,15 +56,30 @@ def _update_file(h: "hashlib._Hash", f: Path) -> None:
             h.update(block)
 
 
+def umask() -> int:
+    """The process's file-creation mask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_dir(final: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary folder beside ``final``; on success it replaces ``final``.
 
-    On any exception the temporary folder is removed and ``final`` is left as it was.
+    On any exception the temporary folder is removed and ``final`` is left as it was. Temporary
+    folders of ``final`` that a killed process left (``.<name>.tmp-*``) are removed first: a
+    folder has one writer at a time (Snakemake runs one job per output). The folder gets the
+    ordinary permissions (``0777 & ~umask``), not ``mkdtemp``'s 0700.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
+    for stale in final.parent.glob(f".{glob.escape(final.name)}.tmp-*"):
+        if stale.is_dir():
+            log.info("removing %s, left by an interrupted run", stale)
+            shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    os.chmod(tmp, 0o777 & ~umask())
     try:
         yield tmp
     except BaseException:

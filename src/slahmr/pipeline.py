@@ -164,6 +164,24 @@ class Plan:
     def frame_source(self, dataset: str, seq: str) -> str:
         return str(self.sequence(dataset, seq).frames)
 
+    def frames_inputs(self, dataset: str, seq: str) -> dict[str, Any]:
+        """Inputs of the frames rule: the source, and the files of an image folder (:meth:`folder_files`)."""
+        src = self.frame_source(dataset, seq)
+        return {"source": src, "files": self.folder_files(dataset, src)}
+
+    def folder_files(self, dataset: str, path: str | Path) -> list[str]:
+        """The regular files under a folder input, sorted ([] for a file, or for a generated dataset).
+
+        A folder input alone tells Snakemake nothing about its files (a folder's mtime does not
+        change when a file in it is edited in place), so the rules also list the files: editing,
+        adding or removing one reruns the step. Generated (synth) datasets need no list: their
+        folders change only through the generator rule, which reruns what depends on it.
+        """
+        p = Path(path)
+        if getattr(self.adapter(dataset), "generates", False) or not p.is_dir():
+            return []
+        return sorted(str(f) for f in p.rglob("*") if f.is_file() and not f.name.startswith("."))
+
     def tracks_source(self, dataset: str, seq: str) -> DataSource | None:
         return self.adapter(dataset).tracks_source(self.sequence(dataset, seq))
 
@@ -178,27 +196,31 @@ class Plan:
         """The sequence's :class:`~slahmr.datasets.ground_truth.GroundTruth`, or None."""
         return self.adapter(dataset).ground_truth(self.sequence(dataset, seq))
 
-    def tracks_inputs(self, dataset: str, seq: str) -> dict[str, str]:
-        """Inputs of the tracks rule: frames.h5, the tracker output and its shot file."""
+    def tracks_inputs(self, dataset: str, seq: str) -> dict[str, Any]:
+        """Inputs of the tracks rule: frames.h5, the tracker output (and its files: :meth:`folder_files`)
+        and its shot file."""
         src = self.tracks_source(dataset, seq)
         if src is None:
             raise InputError(
                 f"dataset {dataset!r}, sequence {seq!r}: no tracker output found (see docs/datasets.md for where "
                 "the adapter looks); slahmr imports PHALP / 4D-Humans results, it does not run a tracker"
             )
-        out = {"frames": self.artifact("frames", dataset, seq), "source": str(src.path)}
+        out: dict[str, Any] = {"frames": self.artifact("frames", dataset, seq), "source": str(src.path),
+                               "source_files": self.folder_files(dataset, src.path)}
         if src.shots is not None:
             out["shots"] = str(src.shots)
         return out
 
-    def keypoints_inputs(self, dataset: str, seq: str) -> dict[str, str]:
-        """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder or model."""
+    def keypoints_inputs(self, dataset: str, seq: str) -> dict[str, Any]:
+        """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder (and its
+        files) or model."""
         out = {"tracks": self.artifact("tracks", dataset, seq), "frames": self.artifact("frames", dataset, seq)}
         p = self.params("keypoints", dataset, seq)
         if p["source"] in ("onnx", "rtmlib"):  # the detector (rtmlib: its former name)
             out["model"] = str(p["detector"]["model"])
         elif p["path"] is not None:
             out["source"] = str(p["path"])
+            out["source_files"] = self.folder_files(dataset, p["path"])
         return out
 
     def params(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> dict:

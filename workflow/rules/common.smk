@@ -42,8 +42,9 @@ def final_targets():
     return PLAN.final_targets()
 
 
-def frames_source(wildcards):
-    return PLAN.frame_source(wildcards.dataset, wildcards.seq)
+def frames_inputs(wildcards):
+    """The frame source, and the files of an image folder (an edited image reruns the step)."""
+    return PLAN.frames_inputs(wildcards.dataset, wildcards.seq)
 
 
 def frames_params(wildcards):
@@ -51,6 +52,7 @@ def frames_params(wildcards):
 
 
 def tracks_inputs(wildcards):
+    """frames.h5, the tracker output and its files (a track_preds JSON edited in place reruns the step)."""
     return PLAN.tracks_inputs(wildcards.dataset, wildcards.seq)
 
 

@@ -1,7 +1,7 @@
 rule frames:
     """Extract the frames of one sequence (video or image folder) -> frames.h5 + frames/."""
     input:
-        frames_source,
+        unpack(frames_inputs),
     output:
         h5=f"{WORK}/{{dataset}}/{{seq}}/frames.h5",
         frames=directory(f"{WORK}/{{dataset}}/{{seq}}/frames"),
@@ -18,4 +18,4 @@ rule frames:
     conda:
         ENV
     shell:
-        "slahmr frames {input:q} {output.h5:q} --frames-dir {output.frames:q} --params {params.step:q} 2> {log:q}"
+        "slahmr frames {input.source:q} {output.h5:q} --frames-dir {output.frames:q} --params {params.step:q} 2> {log:q}"

@@ -20,7 +20,8 @@ Nothing is half-written: the frame folder and the artifact are each written atom
 """
 
 from .select import parse_frame_index
-from .sources import IMAGE_EXTS, VIDEO_EXTS, list_images, natural_key
+from .sources import IMAGE_EXTS, VIDEO_EXTS, list_images, natural_key, regular_file
 from .step import extract_frames, frame_paths
 
-__all__ = ["IMAGE_EXTS", "VIDEO_EXTS", "extract_frames", "frame_paths", "list_images", "natural_key", "parse_frame_index"]
+__all__ = ["IMAGE_EXTS", "VIDEO_EXTS", "extract_frames", "frame_paths", "list_images", "natural_key", "parse_frame_index",
+           "regular_file"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -31,6 +32,19 @@ IMAGE_EXTS = {".jpg", ".jpeg", ".png"}
 _ROTATE = {90: cv2.ROTATE_90_CLOCKWISE, 180: cv2.ROTATE_180, 270: cv2.ROTATE_90_COUNTERCLOCKWISE}
 
 
+def regular_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` if it is a regular file, else InputError (a named pipe or a device would block a reader)."""
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise InputError(f"{path}: {what} not found") from None
+    if not stat.S_ISREG(mode):
+        kind = "a named pipe" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+        raise InputError(f"{path}: the {what} is {kind}; give a regular file")
+    return path
+
+
 def natural_key(name: str) -> list:
     """Sort key that orders embedded numbers numerically: ``a2 < a10``."""
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
@@ -41,7 +55,9 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: image folder not found")
-    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS]
+    files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS and not p.is_dir()]
+    for p in files:
+        regular_file(p, "image")  # a named pipe among the images would block the decoder
     if not files:
         raise InputError(f"{folder}: no jpg/jpeg/png images in this folder")
     return sorted(files, key=lambda p: natural_key(p.name))
@@ -58,6 +74,7 @@ class SourceFrame:
 
 
 def video_frames(path: Path, rotate: bool) -> tuple[dict, Iterator[SourceFrame]]:
+    """The video's metadata (``count``: the container's frame count, 0 if unknown) and its frames."""
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise InputError(f"{path}: cannot open the video (unreadable, corrupt or an unsupported codec)")
@@ -102,17 +119,25 @@ def video_frames(path: Path, rotate: bool) -> tuple[dict, Iterator[SourceFrame]]
 
 
 def displayed_size(path: Path) -> tuple[int, int]:
-    """(width, height) as displayed (EXIF orientation applied), from the header only."""
+    """(width, height) as displayed (EXIF orientation applied) of an image that decodes completely.
+
+    The whole file is decoded (JPEGs at 1/8 scale, which still reads every byte of the image
+    data), so a truncated or corrupt file is an InputError here rather than a grey frame later
+    (OpenCV decodes a cut JPEG without an error).
+    """
     try:
         with Image.open(path) as im:
             w, h = im.size
             orient = im.getexif().get(0x0112, 1) if path.suffix.lower() in (".jpg", ".jpeg") else 1
-    except (UnidentifiedImageError, OSError) as e:
-        raise InputError(f"{path}: unreadable image: {e}") from None
+            im.draft("RGB", (max(1, w // 8), max(1, h // 8)))
+            im.load()
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+        raise InputError(f"{path}: unreadable image (damaged, truncated or not an image): {e}") from None
     return (h, w) if orient in (5, 6, 7, 8) else (w, h)
 
 
 def image_frames(folder: Path, fps: float) -> tuple[dict, Iterator[SourceFrame]]:
+    """An image folder's metadata and frames; every image is decoded once here (:func:`displayed_size`)."""
     files = list_images(folder)
     sizes = {}
     for f in files:

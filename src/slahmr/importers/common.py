@@ -100,6 +100,50 @@ def check_finite(where: str, **arrays) -> None:
             raise InputError(f"{where}: {name} has a non-finite value (NaN/inf) at index {bad}")
 
 
+MAX_DISTANCE = 1e4  # metres: no tracker sees a person farther away; larger translations are corrupt values
+
+
+def check_translations(det: "Detections") -> None:
+    """InputError naming the source file (or frame) of the first implausible camera translation.
+
+    A person is in front of the camera (``z > 0``, OpenCV axes) and closer than
+    :data:`MAX_DISTANCE`; a value such as ``1e300`` would otherwise overflow later and be
+    reported against the output file.
+    """
+    for tid, tr in det.tracks.items():
+        if tr.cam_trans is None:
+            continue
+        bad = (tr.cam_trans[:, 2] <= 0) | (np.abs(tr.cam_trans) > MAX_DISTANCE).any(-1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            t = tr.cam_trans[k]
+            why = ("a person behind the camera (z must be > 0: OpenCV camera axes, z forward)" if t[2] <= 0
+                   else f"farther than {MAX_DISTANCE:g} m: not a plausible person translation")
+            raise InputError(f"{tr.sources[k]}: track {tid}: cam_trans = [{t[0]:.4g}, {t[1]:.4g}, {t[2]:.4g}] m is {why}"
+                             + (f" ({int(bad.sum())} detections of this track)" if bad.sum() > 1 else ""))
+
+
+def clamp_confidences(kp: np.ndarray, ids: list[str], log_: "ImportLog") -> np.ndarray:
+    """Keypoint confidences clamped to [0, 1], with a counted warning naming the first example.
+
+    Args:
+        kp: (B, T, 17, 3) keypoints per track row and frame (confidence last).
+        ids: the B track ids (for the message).
+    Heatmap detectors may report peaks slightly above 1; the fits weight 2D residuals by the
+    confidence, so values outside [0, 1] would over- or under-weight points.
+    """
+    c = kp[..., 2]
+    out = (c > 1) | (c < 0)
+    if not out.any():
+        return kp
+    b, t, j = (int(i) for i in np.argwhere(out)[0])
+    log_.warn(f"keypoint confidences outside [0, 1] clamped (range found: {c.min():.4g} .. {c.max():.4g})",
+              f"track {ids[b]}, frame {t}, joint {j}: {c[b, t, j]:.4g}")
+    kp = kp.copy()
+    kp[..., 2] = np.clip(c, 0.0, 1.0)
+    return kp
+
+
 def as_array(where: str, name: str, value, shapes: tuple[tuple[int, ...], ...]) -> np.ndarray:
     """``value`` as float64 with one of the allowed ``shapes`` (after squeezing), else InputError."""
     try:

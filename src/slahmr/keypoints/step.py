@@ -12,7 +12,8 @@ import numpy as np
 from .. import InputError, artifacts
 from ..config import step_params
 from ..frames import frame_paths
-from ..importers.common import ImportLog, threshold_keypoints
+from ..frames import regular_file
+from ..importers.common import ImportLog, clamp_confidences, threshold_keypoints
 from ..tracks import read_detections, tracker_scale
 from .detector import detect_keypoints, load_model
 from .sources import KeypointSink, put_per_track, read_openpose_frames, read_posetrack, resolve_source
@@ -28,6 +29,7 @@ def import_keypoints(
 ) -> artifacts.Artifact:
     """Keypoints for every track of ``tracks_h5`` -> ``out_h5`` (``params``: ``steps.keypoints``)."""
     p = step_params("keypoints", params)
+    artifacts.check_output_path(out_h5)
     tracks = artifacts.read(tracks_h5, "tracks")
     frames = artifacts.read(frames_h5, "frames")
     if tracks.dims["T"] != frames.dims["N"]:
@@ -43,6 +45,8 @@ def import_keypoints(
     else:
         if not path.exists():
             raise InputError(f"{path}: keypoint source not found")
+        if not path.is_dir():
+            regular_file(path, "keypoint source")
         inputs = {"source": path}
         source_str = str(path)
         if src == "vitpose_pkl":
@@ -58,7 +62,7 @@ def import_keypoints(
             read_posetrack(sink, path, frames, tracks, p)
         else:  # pragma: no cover - the schema's enum forbids it
             raise InputError(f"unknown keypoint source {src!r}")
-    kp = threshold_keypoints(sink.kp, p["conf_threshold"])
+    kp = threshold_keypoints(clamp_confidences(sink.kp, sink.ids, log_), p["conf_threshold"])
     n_det = int((tracks["vis"] == 1).sum())
     n_with = int(((kp[..., 2] > 0).any(-1) & (tracks["vis"] == 1)).sum())
     if n_det and n_with < n_det:

@@ -212,6 +212,13 @@ $defs:
         exclusiveMinimum: 0
         default: 30
         description: frame rate of image-folder sources (they carry no timing)
+      truncated:
+        enum: [error, warn]
+        default: error
+        description: >
+          a video that decodes fewer frames than its container states (a cut or damaged file;
+          1 frame or 1 % short passes): error stops the step naming the file, warn logs it and keeps
+          the frames that decode
       format:
         enum: [jpg, png]
         default: jpg

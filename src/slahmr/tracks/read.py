@@ -8,7 +8,8 @@ from pathlib import Path
 from .. import InputError, artifacts
 from ..datasets.base import read_shot_idcs
 from ..importers import phalp, posetrack, track_preds
-from ..importers.common import Detections, FrameMatcher, ImportLog, shots_from_names
+from ..frames import regular_file
+from ..importers.common import Detections, FrameMatcher, ImportLog, check_translations, shots_from_names
 
 
 def guess_format(path: Path) -> str:
@@ -29,6 +30,8 @@ def read_detections(path: str | os.PathLike, frames: artifacts.Artifact, fmt: st
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: track source not found")
+    if not path.is_dir():
+        regular_file(path, "track source")
     fmt = guess_format(path) if fmt == "auto" else fmt
     matcher = FrameMatcher(frames, match)
     log_ = log_ if log_ is not None else ImportLog()
@@ -41,7 +44,8 @@ def read_detections(path: str | os.PathLike, frames: artifacts.Artifact, fmt: st
     else:
         raise InputError(f"unknown track format {fmt!r}; expected phalp_pkl, track_preds or posetrack")
     if shots is not None:
-        det.shot = shots_from_names(read_shot_idcs(Path(shots)), matcher, str(shots), log_)
+        det.shot = shots_from_names(read_shot_idcs(regular_file(shots, "shot file")), matcher, str(shots), log_)
+    check_translations(det)
     return det
 
 

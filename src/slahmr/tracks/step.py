@@ -31,6 +31,7 @@ def import_tracks(
     no track survives the selection, naming the longest track and the rule.
     """
     p = step_params("tracks", params)
+    artifacts.check_output_path(out_h5)
     frames = artifacts.read(frames_h5, "frames")
     source = Path(source)
     det = read_detections(source, frames, p["format"], p["match"], p["shots"])

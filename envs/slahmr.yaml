@@ -1,5 +1,8 @@
 # Conda environment for `snakemake --use-conda`. Same pins as pyproject.toml (a test checks it).
-# The pip section is resolved relative to this file, so `-e ..` installs this checkout.
+# Snakemake creates it from a copy (.snakemake/conda/<hash>.yaml), so a relative path here would
+# point into .snakemake/: the last line installs the checkout at $SLAHMR_ROOT, which the workflow
+# sets to the Snakefile's folder (workflow/rules/common.smk; pip expands ${VAR} in requirements).
+# Outside Snakemake: SLAHMR_ROOT=$PWD conda env create -f envs/slahmr.yaml
 channels:
   - conda-forge
   - nodefaults
@@ -23,4 +26,4 @@ dependencies:
       - matplotlib>=3.8
       - scikit-image>=0.22
       - joblib>=1.3
-      - -e ..
+      - -e ${SLAHMR_ROOT}

@@ -44,6 +44,12 @@ def test_fault_default_profile_keeps_going_past_a_broken_sequence(tmp_path):
     assert run.returncode != 0
     assert (tmp_path / "work" / "v" / "good" / "frames.h5").is_file(), run.stderr[-2000:]
     assert not (tmp_path / "work" / "v" / "broken" / "frames.h5").exists()
+    # the run's failures: sequence, step, error and log path (slahmr.failures, written by onerror)
+    from slahmr.failures import read_csv
+
+    (f,) = read_csv(tmp_path / "results" / "v" / "failures.csv")
+    assert (f.sequence, f.chunk, f.step) == ("broken", "", "frames")
+    assert "broken.mp4: cannot open the video" in f.error and f.log.endswith("logs/v/broken/frames.log")
 
 
 # ---- names that escape their folder ------------------------------------------------------------

@@ -4,7 +4,7 @@ import re
 
 from snakemake.exceptions import WorkflowError
 
-from slahmr import SlahmrError
+from slahmr import SlahmrError, failures
 from slahmr.pipeline import FIT_STAGES, Plan
 from slahmr.runlock import release_stale_locks
 from slahmr.safe_pickle import TRUST_ENV
@@ -21,9 +21,26 @@ config.update(PLAN.config)  # defaults filled
 if config["trust_pickles"]:
     os.environ[TRUST_ENV] = "1"  # the jobs' opt-in to full unpickling (slahmr.safe_pickle)
 WORK = str(PLAN.work_dir)
+
+
+# results/<dataset>/failures.csv after every run; a failed run still builds each report from the
+# chunks that were evaluated (slahmr.failures)
+onstart:
+    failures.clear(PLAN)
+
+
+onsuccess:
+    failures.record_run(PLAN, failed=False)
+
+
+onerror:
+    failures.record_run(PLAN, failed=True)
+
+
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"
 ENV = "../../envs/slahmr.yaml"
+os.environ["SLAHMR_ROOT"] = workflow.basedir  # what envs/slahmr.yaml installs (its copy lives in .snakemake/conda/)
 
 
 def synth_rule_name(dataset):

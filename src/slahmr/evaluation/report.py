@@ -17,6 +17,7 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from ..failures import markdown_note
 from .evaluate import ChunkEvaluation
 from .plots import plot_alpha_histogram, plot_metric_bars, plot_trajectories
 from .tables import aggregate, write_tables
@@ -38,6 +39,10 @@ def write_report(
     """
     rows = [r for ev in evaluations for r in ev.rows]
     written = write_tables(rows, out_dir, paper=paper, phases=phases)
+    for ds in written:  # the sequences of a failed run that are not in the tables (slahmr.failures)
+        if note := markdown_note(Path(out_dir) / ds):
+            with open(Path(out_dir) / ds / "metrics.md", "a") as f:
+                f.write(note)
     if not plots:
         return written
     table = aggregate(rows, phases)

@@ -118,7 +118,7 @@ PROVENANCE_ATTRS = (
     Attr("params", "json", "the step's resolved parameters"),
     Attr("config_digest", "str", "sha256 (16 hex) of the canonical JSON of `params`"),
     Attr("inputs", "json", "input name -> digest (file bytes, or an upstream artifact's content_digest)"),
-    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and the non-volatile step attributes"),
+    Attr("content_digest", "str", "sha256 (16 hex) of all datasets and the non-volatile step attributes; every reader recomputes it (a file changed after writing is refused)"),
     Attr("created_utc", "str", "ISO-8601 time of writing"),
 )
 

@@ -49,9 +49,10 @@ def sanitize_name(name: str) -> str:
 def check_name(kind: str, name: str, where: str) -> str:
     """``name`` if it can be one folder of the work layout, else InputError.
 
-    A dataset or sequence name becomes a folder (``work/<dataset>/<seq>/``): it must match
-    :data:`SEQ_PATTERN` (no ``/`` or other separators) and must not be ``.``/``..`` or start with
-    a dot (``...mp4`` would be the sequence ``..`` and write into the dataset's parent folder).
+    A sequence name becomes a folder (``work/<dataset>/<seq>/``; dataset names are checked by the
+    configuration schema's pattern): it must match :data:`SEQ_PATTERN` (no ``/`` or other
+    separators) and must not start with a dot, so never be ``.``/``..`` (``...mp4`` would be the
+    sequence ``..`` and write into the dataset's parent folder).
     """
     if not re.fullmatch(SEQ_PATTERN, name) or name.startswith("."):
         raise InputError(

@@ -72,7 +72,8 @@ def main() -> int:
     cfg = args.work / "config.yaml"
     cfg.write_text(yaml.safe_dump({"work_dir": str(args.work / "work"), "results_dir": str(args.work / "results"),
                                    "datasets": [{"name": "load", "type": "generic", "root": str(root),
-                                                 "steps": {"tracks": {"min_length": 5}}}]}))
+                                                 # short sequences: fit tracks with more than 10 detections
+                                                 "steps": {"tracks": {"min_length": 5}, "fit": {"min_track_frames": 10}}}]}))
     t1 = time.perf_counter()
     run = subprocess.run([sys.executable, "-m", "snakemake", "--cores", str(args.cores), "--configfile", str(cfg)],
                          cwd=REPO, capture_output=True, text=True)

@@ -335,3 +335,16 @@ def test_fault_track_preds_edited_in_place_reruns_tracks(tmp_path):
     os.utime(f, (later, later))
     dry = _smk(cfg, "-n", "--until", "tracks")
     assert re.search(r"^tracks\s+1\b", dry.stdout, re.M), dry.stdout[-2000:]  # before: nothing to do
+
+
+def test_fault_cut_ground_truth_file_is_named(tmp_path):
+    from slahmr.datasets.ground_truth import GroundTruth, read_gt_npz, write_gt_npz
+
+    import numpy as np
+
+    gt = GroundTruth(frame_index=np.arange(3), valid=np.ones((1, 3), bool), person_ids=("0",),
+                     joints_world=np.zeros((1, 3, 22, 3)), fps=30.0, world="test")
+    path = write_gt_npz(tmp_path / "gt.npz", gt)
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(InputError, match=r"gt\.npz: not a readable npz file"):  # before: zipfile.BadZipFile
+        read_gt_npz(path)

@@ -34,7 +34,7 @@ from .. import InputError, safe_pickle
 from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
-from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints
+from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints, load_npz
 
 log = logging.getLogger(__name__)
 
@@ -100,10 +100,10 @@ def _frame_id(name: str) -> str:
 
 
 def _npz_by_name(path: Path, key: str) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        if "imgname" not in z.files or key not in z.files:
-            raise InputError(f"{path}: expected keys 'imgname' and {key!r}, found {z.files}")
-        return {Path(str(n)).name: v for n, v in zip(z["imgname"], z[key])}
+    z = load_npz(path, "EgoBody npz file")
+    if "imgname" not in z or key not in z:
+        raise InputError(f"{path}: expected keys 'imgname' and {key!r}, found {sorted(z)}")
+    return {Path(str(n)).name: v for n, v in zip(z["imgname"], z[key])}
 
 
 @register

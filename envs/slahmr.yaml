@@ -1,5 +1,8 @@
 # Conda environment for `snakemake --use-conda`. Same pins as pyproject.toml (a test checks it).
-# The pip section is resolved relative to this file, so `-e ..` installs this checkout.
+# Snakemake creates it from a copy (.snakemake/conda/<hash>.yaml), so a relative path here would
+# point into .snakemake/: the last line installs the checkout at $SLAHMR_ROOT, which the workflow
+# sets to the Snakefile's folder (workflow/rules/common.smk; pip expands ${VAR} in requirements).
+# Outside Snakemake: SLAHMR_ROOT=$PWD conda env create -f envs/slahmr.yaml
 channels:
   - conda-forge
   - nodefaults
@@ -29,4 +32,4 @@ dependencies:
       - pygltflib>=1.16
       - ai-edge-litert>=2.4,<3
       - motmetrics>=1.4
-      - -e ..
+      - -e ${SLAHMR_ROOT}

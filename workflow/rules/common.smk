@@ -3,18 +3,45 @@ import os
 import re
 import shlex
 
-from snakemake.utils import validate
+from snakemake.exceptions import WorkflowError
 
+from slahmr import SlahmrError, failures
 from slahmr.pipeline import FIT_STAGES, Plan
+from slahmr.runlock import release_stale_locks
+from slahmr.safe_pickle import TRUST_ENV
 
 
-validate(config, schema="../schemas/config.schema.yaml")
+if workflow.is_main_process and getattr(workflow.execution_settings, "lock", True):
+    release_stale_locks(os.getcwd())  # a killed run's Snakemake locks (slahmr.runlock)
 
-PLAN = Plan(config)
+try:  # validates against src/slahmr/schemas/config.schema.yaml: one line per error, not a schema dump
+    PLAN = Plan(config)
+except SlahmrError as e:
+    raise WorkflowError(str(e)) from None
+config.update(PLAN.config)  # defaults filled
+if config["trust_pickles"]:
+    os.environ[TRUST_ENV] = "1"  # the jobs' opt-in to full unpickling (slahmr.safe_pickle)
 WORK = str(PLAN.work_dir)
+
+
+# results/<dataset>/failures.csv after every run; a failed run still builds each report from the
+# chunks that were evaluated (slahmr.failures)
+onstart:
+    failures.clear(PLAN)
+
+
+onsuccess:
+    failures.record_run(PLAN, failed=False)
+
+
+onerror:
+    failures.record_run(PLAN, failed=True)
+
+
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"
 ENV = "../../envs/slahmr.yaml"
+os.environ["SLAHMR_ROOT"] = workflow.basedir  # what envs/slahmr.yaml installs (its copy lives in .snakemake/conda/)
 
 
 def synth_rule_name(dataset):
@@ -33,8 +60,9 @@ def final_targets():
     return PLAN.final_targets()
 
 
-def frames_source(wildcards):
-    return PLAN.frame_source(wildcards.dataset, wildcards.seq)
+def frames_inputs(wildcards):
+    """The frame source, and the files of an image folder (an edited image reruns the step)."""
+    return PLAN.frames_inputs(wildcards.dataset, wildcards.seq)
 
 
 def frames_params(wildcards):
@@ -42,6 +70,7 @@ def frames_params(wildcards):
 
 
 def tracks_inputs(wildcards):
+    """frames.h5, the tracker output and its files (a track_preds JSON edited in place reruns the step)."""
     return PLAN.tracks_inputs(wildcards.dataset, wildcards.seq)
 
 

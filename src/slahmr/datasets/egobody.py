@@ -26,16 +26,15 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import pickle
 from pathlib import Path
 
 import numpy as np
 
-from .. import InputError
+from .. import InputError, safe_pickle
 from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
-from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints
+from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints, load_npz
 
 log = logging.getLogger(__name__)
 
@@ -101,10 +100,10 @@ def _frame_id(name: str) -> str:
 
 
 def _npz_by_name(path: Path, key: str) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        if "imgname" not in z.files or key not in z.files:
-            raise InputError(f"{path}: expected keys 'imgname' and {key!r}, found {z.files}")
-        return {Path(str(n)).name: v for n, v in zip(z["imgname"], z[key])}
+    z = load_npz(path, "EgoBody npz file")
+    if "imgname" not in z or key not in z:
+        raise InputError(f"{path}: expected keys 'imgname' and {key!r}, found {sorted(z)}")
+    return {Path(str(n)).name: v for n, v in zip(z["imgname"], z[key])}
 
 
 @register
@@ -185,8 +184,7 @@ class EgoBodyAdapter(Adapter):
             f = d / _frame_id(name) / "000.pkl"
             if not f.is_file():
                 continue
-            with open(f, "rb") as fh:
-                p = pickle.load(fh)
+            p = safe_pickle.load(f, "EgoBody SMPL-X fit", encoding="ASCII")
             try:
                 ro[0, t] = np.asarray(p["global_orient"]).reshape(3)
                 pb[0, t] = np.asarray(p["body_pose"]).reshape(-1, 3)[:21]

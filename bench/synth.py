@@ -79,10 +79,9 @@ def cmd_measure(args) -> None:
         kp = artifacts.read(seq_dir / "keypoints.h5", "keypoints")
         W, H = int(frames.attrs["width"]), int(frames.attrs["height"])
         f_d, f = 0.5 * (W + H), float(K[0, 0])
-        from slahmr.synth.demo import generator_body
-        from slahmr.synth.people import rest_pelvis
-
-        J0 = rest_pelvis(generator_body(), np.zeros(6))
+        from slahmr.body.convention import (
+            SMPL_J0 as J0,  # the tracker's SMPL `transl` convention
+        )
         dz, kerr = [], []
         for b, tid in enumerate(tr["track_ids"]):
             p = int(tid) - 1

@@ -295,17 +295,20 @@ def test_associate_step_writes_tracks_and_keypoints(soccer_clip):
 
     R = Rotation.from_rotvec(tr["root_orient"].reshape(-1, 3)).as_matrix()
     assert (R[:, 1, 1] < -0.7).all()  # the body's up (+y) points up in the image (-y)
-    # the placement: the pelvis (J0 + cam_trans) projects near the detected mid-hip
+    # the placement: tracks.h5 holds a tracker's SMPL-convention parameters; on the body model the
+    # hip centre projects near the detected mid-hip
     import torch
 
     from slahmr.body.factory import load_body_model
 
     model = load_body_model()
-    J = model.joints(torch.from_numpy(tr["root_orient"][0].astype(np.float64)).to(torch.float32),
-                     torch.from_numpy(tr["pose_body"][0]).float(), torch.from_numpy(tr["cam_trans"][0]).float(),
-                     model.mean_shape().float().expand(4, -1)).double().numpy()
+    mean = model.mean_shape().float().expand(4, -1)
+    root, pose, transl = (torch.from_numpy(np.asarray(tr[k][0], np.float32)) for k in ("root_orient", "pose_body", "cam_trans"))
+    params = model.from_smpl(root, pose, transl, model.smpl_pelvis(torch.zeros(4, 10)), mean)
+    J = model.joints(*params, mean).double().numpy()
     f = tr.attrs["focal"]
-    uv = f * J[:, 0, :2] / J[:, 0, 2:] + [300, 200]
+    hips = J[:, 1:3].mean(1)
+    uv = f * hips[:, :2] / hips[:, 2:] + [300, 200]
     hip = 0.5 * (kp["keypoints"][0, :, 11, :2] + kp["keypoints"][0, :, 12, :2])
     assert np.linalg.norm(uv - hip, axis=-1).max() < 40
     assert artifacts.read(soccer_clip / "keypoints.h5", "keypoints").dims["B"] == 2

@@ -8,7 +8,7 @@ from optim_problem import make_problem
 from slahmr.geometry import rotvec_to_rotmat
 from slahmr.optim import losses
 from slahmr.optim.lbfgs import run_lbfgs
-from slahmr.optim.scene import world_init
+from slahmr.optim.scene import tracker_params, world_init
 from slahmr.optim.stages import fit_stage1, fit_stage2, initial_state, world_joints
 from toy_body import IdentityPosePrior
 
@@ -39,7 +39,8 @@ def test_joint_smoothness_respects_the_mask():
 def test_world_init_reproduces_the_camera_frame_body():
     chunk, truth, body = make_problem(sfm_scale=1.0)
     J0 = body.rest_joints(truth["shape"])[:, 0]
-    root, trans = world_init(chunk, J0)
+    root_c, _, trans_c = tracker_params(chunk, body, truth["shape"])
+    root, trans = world_init(chunk, root_c, trans_c, J0)
     np.testing.assert_allclose(trans.numpy(), truth["trans"].numpy(), atol=1e-9)
     R_got, R_want = rotvec_to_rotmat(root), rotvec_to_rotmat(truth["root"])
     np.testing.assert_allclose(R_got.numpy(), R_want.numpy(), atol=1e-9)

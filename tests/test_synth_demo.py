@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 from synth_helpers import assert_same_tree
 
 from slahmr import ConfigError, artifacts
+from slahmr.body.convention import SMPL_J0
 from slahmr.cli import main
 from slahmr.datasets import get_adapter
 from slahmr.datasets.ground_truth import read_cameras_npz, read_gt_npz
@@ -182,7 +183,8 @@ def test_noise_free_upstream_is_the_truth_in_the_phalp_convention(tiny):
     cams, K = read_cameras_npz(seq / "cameras_gt.npz")
     W, H = TINY.width, TINY.height
     f_d, f = 0.5 * (W + H), K[0, 0]
-    J0 = rest_pelvis(generator_body(), np.zeros(6))
+    J0 = SMPL_J0  # SMPL's `transl` convention
+    delta = generator_body().smpl_alignment()[1].double().numpy()  # anny's pelvis from SMPL's, root frame
     tracks = sorted(p.name for p in (seq / "track_preds").iterdir())
     assert tracks == ["001", "002"][: len(tracks)] and tracks
     checked = 0
@@ -192,12 +194,13 @@ def test_noise_free_upstream_is_the_truth_in_the_phalp_convention(tiny):
             k = int(fsm.name[:6]) - 1
             d = json.loads(fsm.read_text())
             assert np.shape(d["body_pose"]) == (23, 3) and len(d["betas"]) == 10
-            pel_c = np.asarray(d["cam_trans"]) + J0  # the pelvis for PHALP's camera (focal f_d, centred)
-            true_c = cams.R_w2c[k] @ gt.joints_world[p, k, 0] + cams.t_w2c[k]
+            pel_c = np.asarray(d["cam_trans"]) + J0  # SMPL's pelvis for PHALP's camera (focal f_d, centred)
+            R_root = Rotation.from_rotvec(d["global_orient"]).as_matrix()  # SMPL's root, camera frame
+            true_c = cams.R_w2c[k] @ gt.joints_world[p, k, 0] + cams.t_w2c[k] - R_root @ delta  # SMPL's pelvis
             np.testing.assert_allclose(pel_c[2], true_c[2] * f_d / f, rtol=1e-6)  # depth in the f_d convention
             uv_d = f_d * pel_c[:2] / pel_c[2] + [W / 2, H / 2]
             uv = f * true_c[:2] / true_c[2] + K[k, 2:]
-            np.testing.assert_allclose(uv_d, uv, atol=1e-6)  # same pixel
+            np.testing.assert_allclose(uv_d, uv, atol=1e-4)  # same pixel (the SMPL convention is converted in float32)
             kp = json.loads((seq / "track_preds" / tid / fsm.name.replace("_smpl", "_keypoints")).read_text())
             op = np.asarray(kp["people"][0]["pose_keypoints_2d"])
             assert op.shape == (25, 3) and (op[[1, 8]] == 0).all()  # neck and mid-hip are not COCO points

@@ -35,6 +35,7 @@ from torch import Tensor
 from .._util import file_lock
 from ..geometry import rotation_between
 from .base import BodyModel, BodyOutput, keypoint_layout, local_rotmats
+from .convention import rest_alignment, smpl_rest_joints
 from .kinematics import forward_kinematics
 from .lbs import blend_shapes, merge_weights, rigid_transforms, skin
 from .skeleton import COCO17, NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS
@@ -253,6 +254,23 @@ def phenotype_coefficients(p: Tensor, tables: dict[str, Tensor], extrapolate: bo
     return w * tables["const"]
 
 
+def smpl_transfer(rest: Tensor, smpl_rest: Tensor) -> tuple[Tensor, Tensor]:
+    """The constant transfer of SMPL-convention rotations onto anny's rest skeleton.
+
+    Args:
+        rest (22x3): anny's SMPL-convention (T-pose) rest joints; smpl_rest (22x3): SMPL's.
+    Returns:
+        ``(Q (22x3x3), delta (3,))``: ``Q = rest_alignment(rest, smpl_rest)`` (each anny bone onto
+        SMPL's bone direction), and the root-frame offset ``delta`` that puts anny's hip centre where
+        SMPL's is (anny's pelvis joint sits 1.5 cm above its hips, SMPL's 9 cm).
+    """
+    Q = rest_alignment(rest, smpl_rest)
+    hips = [_J["left_hip"], _J["right_hip"]]
+    hip_smpl = smpl_rest[hips].mean(0) - smpl_rest[0]
+    hip_anny = rest[hips].mean(0) - rest[0]
+    return Q, hip_smpl - Q[0] @ hip_anny
+
+
 class AnnyBody(BodyModel):
     """anny behind the SMPL-convention interface; see the module docstring."""
 
@@ -329,6 +347,9 @@ class AnnyBody(BodyModel):
         self.bone_parents = parents
         if (self.prior_std <= 0).any() or self.prior_mean.shape != (6,) or self.prior_std.shape != (6,):
             raise ValueError("anny prior_mean/prior_std must be 6 numbers, std > 0")
+        Q, delta = smpl_transfer(self.rest_joints(self.mean_shape()), torch.from_numpy(smpl_rest_joints()))
+        self.register_buffer("smpl_Q", Q)
+        self.register_buffer("smpl_delta", delta)
         del model
         self.to(dtype)
         self.init_seconds = time.perf_counter() - t0
@@ -375,6 +396,10 @@ class AnnyBody(BodyModel):
     def rest_joints(self, shape: Tensor) -> Tensor:
         """The SMPL-convention (T-pose) rest joints, (...x22x3); ``[..., 0, :]`` is J0."""
         return tpose_joints(self.apose_joints(shape))
+
+    def smpl_alignment(self) -> tuple[Tensor, Tensor]:
+        """The transfer of a tracker's SMPL-convention pose (:func:`smpl_transfer` at the mean shape)."""
+        return self.smpl_Q, self.smpl_delta
 
     # ------------------------------------------------------------------ evaluation
 

@@ -13,6 +13,10 @@ Outputs are in the **SMPL model frame**: with zero root orientation the body sta
 faces +z, and its left is +x; the zero pose is SMPL's T-pose. As in SMPL, the root rotation acts
 about the shape-dependent rest position of the pelvis ``J0(shape)`` and ``trans`` is added
 afterwards, so the pelvis sits at ``J0(shape) + trans``.
+
+These rotations pose the *backend's* rest skeleton. A tracker's parameters (PHALP, 4D-Humans) pose
+*SMPL's* rest skeleton and place SMPL's pelvis; :meth:`BodyModel.from_smpl` converts them into the
+backend's and :meth:`BodyModel.to_smpl` back (:mod:`slahmr.body.convention`).
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..geometry import rotvec_to_rotmat
+from ..geometry import rotmat_to_rotvec, rotvec_to_rotmat
+from .convention import SMPL_J0, realign_local
 from .skeleton import COCO17_TO_OPENPOSE25, NUM_BODY_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 
 
@@ -88,6 +93,61 @@ class BodyModel(torch.nn.Module, ABC):
     @abstractmethod
     def faces(self) -> Tensor:
         """Triangle indices (F, 3), long."""
+
+    # ------------------------------------------------------------------ a tracker's SMPL convention
+
+    def smpl_pelvis(self, betas: Tensor) -> Tensor:
+        """The rest pelvis ``J0`` (...x3) of the SMPL body a tracker's ``betas`` (...x10) describe:
+        the tracker's pelvis is ``J0 + cam_trans``. Here SMPL's neutral mean :data:`SMPL_J0` for
+        any betas (this backend is not SMPL); SMPL-family backends evaluate their own model."""
+        return betas.new_tensor(SMPL_J0).expand(*betas.shape[:-1], 3)
+
+    def smpl_alignment(self) -> tuple[Tensor | None, Tensor | None]:
+        """``(Q (22x3x3), delta (3,))`` of the transfer from SMPL's rest skeleton (None: identity /
+        zero, the SMPL family): ``Q`` from :func:`slahmr.body.convention.rest_alignment` (this
+        backend's rest onto SMPL's), ``delta`` the root-frame offset of this backend's pelvis from
+        SMPL's (:meth:`from_smpl`)."""
+        return None, None
+
+    def from_smpl(self, root_orient: Tensor, pose_body: Tensor, transl: Tensor, J0_smpl: Tensor, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """A tracker's SMPL-convention parameters -> this backend's, batch shapes broadcast.
+
+        Every bone takes the direction the SMPL pose gives SMPL's bone (global rotations
+        ``G_j Q_j``, :meth:`smpl_alignment`), and the pelvis goes to the tracker's pelvis
+        ``J0_smpl + transl`` plus ``G_0 delta`` (``G_0`` SMPL's root rotation).
+
+        Args:
+            root_orient (...x3), pose_body (...x21x3), transl (...x3): SMPL's ``global_orient``,
+                ``body_pose`` and ``transl``; J0_smpl (...x3): the rest pelvis of the SMPL body they
+                were made with (:meth:`smpl_pelvis`); shape (...xS): this backend's shape.
+        Returns:
+            ``(root_orient (...x3), pose_body (...x21x3), trans (...x3))`` of this backend.
+        """
+        Q, delta = self.smpl_alignment()
+        pelvis = J0_smpl + transl
+        if delta is not None:
+            pelvis = pelvis + (rotvec_to_rotmat(root_orient) @ delta.to(transl.dtype))
+        root, pose = root_orient, as_pose21(pose_body)
+        if Q is not None:
+            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(transl.dtype))))
+        return root, pose, pelvis - self.rest_joints(shape)[..., 0, :]
+
+    def to_smpl(self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, J0_smpl: Tensor, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The inverse of :meth:`from_smpl`: this backend's parameters -> SMPL-convention
+        ``(global_orient, body_pose, transl)`` (what a tracker would report; the same arguments)."""
+        Q, delta = self.smpl_alignment()
+        root, pose = root_orient, as_pose21(pose_body)
+        if Q is not None:
+            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(trans.dtype).transpose(-1, -2))))
+        pelvis = trans + self.rest_joints(shape)[..., 0, :]
+        if delta is not None:
+            pelvis = pelvis - (rotvec_to_rotmat(root) @ delta.to(trans.dtype))
+        return root, pose, pelvis - J0_smpl
+
+
+def _split(rotvecs: Tensor) -> tuple[Tensor, Tensor]:
+    """(...x22x3) axis-angles -> (root (...x3), pose_body (...x21x3))."""
+    return rotvecs[..., 0, :], rotvecs[..., 1:, :]
 
 
 def keypoint_layout(kp: Tensor, layout: str = "coco17") -> Tensor:

@@ -13,6 +13,15 @@ import torch
 from torch import Tensor
 
 
+def children(parents) -> list[list[int]]:
+    """The child joints of every joint of a tree (``parents``: parent index per joint, -1 for a root)."""
+    out: list[list[int]] = [[] for _ in parents]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            out[p].append(j)
+    return out
+
+
 @functools.cache
 def tree_levels(parents: tuple[int, ...]) -> tuple[tuple[int, ...], ...]:
     """Joint indices grouped by depth: level 0 is the root(s)."""

@@ -293,6 +293,14 @@ class SMPLBody(BodyModel):
     def rest_joints(self, shape: Tensor) -> Tensor:
         return blend_shapes(self.J_template, self.J_dirs, self._betas(shape))
 
+    def smpl_pelvis(self, betas: Tensor) -> Tensor:
+        """The tracker's rest pelvis from this model at the tracker's ``betas`` (...x10): the
+        first ``num_shape`` of them (zeros beyond 10)."""
+        n = min(betas.shape[-1], self.num_shape)
+        b = betas.new_zeros(*betas.shape[:-1], self.num_shape)
+        b[..., :n] = betas[..., :n]
+        return self.rest_joints(b.to(self.J_template.dtype))[..., 0, :].to(betas.dtype)
+
     def _betas(self, shape: Tensor) -> Tensor:
         if shape.shape[-1] != self.num_shape:
             raise ValueError(f"{self.name}: shape must be (..., {self.num_shape}), got {tuple(shape.shape)}")

@@ -9,8 +9,9 @@
 * **Pose** (:func:`track_bodies`): per track, SMPL-22 targets from the camera-frame landmarks
   (:func:`slahmr.frontend.layout.smpl_targets`), one body shape fitted to the track's median bone
   lengths and the batched IK of :mod:`slahmr.mocap.ik` over the track's frames. The result is in
-  the tracks artifact's convention: ``root_orient`` in the camera frame (OpenCV axes),
-  ``pose_body`` (21 joints), ``cam_trans`` with the pelvis at ``J0 + cam_trans``.
+  the tracks artifact's convention, a tracker's (SMPL's: ``BodyModel.to_smpl``): ``root_orient``
+  in the camera frame (OpenCV axes), ``pose_body`` (21 joints), ``cam_trans`` with the pelvis at
+  ``J0_smpl + cam_trans``.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ class Bodies:
 
     root_orient: np.ndarray  # (K, 3) axis-angle, camera frame
     pose_body: np.ndarray  # (K, 21, 3)
-    cam_trans: np.ndarray  # (K, 3) metres, camera frame (pelvis at J0 + cam_trans)
+    cam_trans: np.ndarray  # (K, 3) metres, camera frame (SMPL's transl: pelvis at J0_smpl + cam_trans)
     shape: np.ndarray  # (S,) the body model's shape fitted to the track
     err_mm: float  # mean joint distance to the direct targets
 
@@ -95,7 +96,7 @@ def track_bodies(model, world: np.ndarray, cam_root: np.ndarray, ik: dict | None
     """
     import torch
 
-    from ..mocap.ik import fit_shape, rest_joints, solve_ik
+    from ..mocap.ik import call_model, fit_shape, rest_joints, solve_ik
     from ..mocap.retarget import DIRECT, SPINE, mocap_params
     from .layout import smpl_targets
 
@@ -112,5 +113,8 @@ def track_bodies(model, world: np.ndarray, cam_root: np.ndarray, ik: dict | None
                    shape_prior_weight=p["shape_prior_weight"], pose_prior=p["pose_prior"], pose_smooth=p["pose_smooth"])
     joints = res.joints.cpu().numpy()
     err = float(np.linalg.norm(joints[:, direct] - X[:, direct], axis=-1).mean() * 1000.0)
-    return Bodies(res.root_orient.cpu().numpy(), res.pose_body.cpu().numpy(), res.trans.cpu().numpy(),
-                  res.shape.cpu().numpy(), err)
+    with torch.no_grad():  # the model's parameters as a tracker reports them (SMPL's convention)
+        J0_smpl = call_model(model, "smpl_pelvis", res.trans.new_zeros(len(res.trans), 10))
+        smpl = call_model(model, "to_smpl", res.root_orient, res.pose_body, res.trans, J0_smpl, res.shape)
+    root, pose, transl = (x.double().cpu().numpy() for x in smpl)
+    return Bodies(root, pose, transl, res.shape.cpu().numpy(), err)

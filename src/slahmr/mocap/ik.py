@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from ..body.base import BodyModel
-from ..body.kinematics import forward_kinematics, tree_levels
+from ..body.kinematics import children, forward_kinematics, tree_levels
 from ..body.skeleton import SMPL_JOINTS, SMPL_PARENTS
 from ..geometry import project_so3, rotmat_to_rotvec, rotvec_to_rotmat, umeyama
 
@@ -74,14 +74,6 @@ def call_model(model: BodyModel, method: str, *args: Tensor, **kw):
     """``model.<method>(*args)`` with the tensors cast to the model's dtype."""
     md = model_dtype(model)
     return getattr(model, method)(*(a.to(md) for a in args), **kw)
-
-
-def _children(parents: tuple[int, ...]) -> list[list[int]]:
-    ch: list[list[int]] = [[] for _ in parents]
-    for j, p in enumerate(parents):
-        if p >= 0:
-            ch[p].append(j)
-    return ch
 
 
 def shape_pairs(direct: np.ndarray) -> list[tuple[int, int]]:
@@ -175,7 +167,7 @@ def init_pose(rest: Tensor, targets: Tensor, weights: Tensor, eps: float = 1e-4)
         ``(local_rotmats (T, 22, 3, 3), trans (T, 3))`` with the pelvis at ``rest[0] + trans``.
     """
     T = targets.shape[0]
-    ch = _children(PARENTS)
+    ch = children(PARENTS)
     # root: rigid fit of the root and its weighted descendants (two levels)
     idx = [0] + [k for k, _ in _targets_below(0, ch, weights)]
     w = weights[idx]

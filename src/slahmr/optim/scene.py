@@ -6,8 +6,11 @@ Shapes: ``B`` tracks, ``T`` frames of the chunk, ``S`` shape size of the body ba
   units; the cameras map it to each frame as ``x_c = R_t x_w + alpha t_t``.
 * A track's *interval* is first..last detected frame inside the chunk; ``vis`` is ternary
   (-1 outside the interval, 0 occluded inside it, 1 detected) and the track mask is ``vis >= 0``.
+* The tracker's parameters are SMPL's (its pelvis at ``cam_trans + J0_smpl(betas)``, its rotations
+  posing SMPL's rest skeleton): :func:`tracker_params` puts them onto the backend
+  (:meth:`slahmr.body.base.BodyModel.from_smpl`), in the camera frame; that is the "PHALP+" baseline.
 * World initialisation (the official main-branch fix): ``R_w = R_c2w R_cam`` and
-  ``trans_w = R_c2w (cam_trans + J0) + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
+  ``trans_w = R_c2w (trans_cam + J0) + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import torch
 from torch import Tensor
 
 from .. import InputError, artifacts
+from ..body.base import BodyModel
 from ..geometry import invert_rigid, rotmat_to_rotvec, rotvec_to_rotmat
 
 log = logging.getLogger(__name__)
@@ -46,6 +50,7 @@ class Chunk:
     height: int
     camera_method: str = ""
     dropped: dict[str, str] = field(default_factory=dict)  # track id -> reason
+    cam_betas: Tensor | None = None  # (B,T,10) the tracker's SMPL betas (None: SMPL's mean shape)
 
     @property
     def mask(self) -> Tensor:
@@ -141,6 +146,7 @@ def load_chunk(
         height=int(frames.attrs["height"]),
         camera_method=str(cams.attrs["method"]),
         dropped=dropped,
+        cam_betas=t(tracks["betas"][keep][:, fi]),
     )
 
 
@@ -156,22 +162,36 @@ def hold_outside(x: Tensor, mask: Tensor) -> Tensor:
     return out
 
 
-def world_init(chunk: Chunk, J0: Tensor) -> tuple[Tensor, Tensor]:
+def tracker_params(chunk: Chunk, body: BodyModel, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """The tracker's camera-frame parameters as the backend's, held constant outside each track's interval.
+
+    The tracker's pelvis is ``cam_trans + J0_smpl`` (``J0_smpl``: :meth:`BodyModel.smpl_pelvis` of
+    its betas) and its rotations pose SMPL's rest skeleton; :meth:`BodyModel.from_smpl` converts both.
+
+    Args:
+        shape (BxS): the backend's shape of each person.
+    Returns:
+        ``(root_orient (BxTx3), pose_body (BxTx21x3), trans (BxTx3))``, camera frame, metres.
+    """
+    m = chunk.mask
+    betas = chunk.cam_betas if chunk.cam_betas is not None else chunk.cam_trans.new_zeros(chunk.B, chunk.T, 10)
+    J0_smpl = body.smpl_pelvis(hold_outside(betas, m))
+    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m),
+                          hold_outside(chunk.cam_trans, m), J0_smpl, shape[:, None])
+
+
+def world_init(chunk: Chunk, root_cam: Tensor, trans_cam: Tensor, J0: Tensor) -> tuple[Tensor, Tensor]:
     """Root orientation and translation of every track in the world frame at alpha = 1.
 
     Args:
-        J0 (Bx3): rest pelvis position of each person's shape.
+        root_cam, trans_cam (BxTx3): the backend's camera-frame root orientation and translation
+            (:func:`tracker_params`); J0 (Bx3): rest pelvis position of each person's shape.
     Returns:
         ``(root_orient (BxTx3), trans (BxTx3))``, held constant outside each track's interval.
     """
     R_c2w, t_c2w = invert_rigid(chunk.cam_R, chunk.cam_t)  # (T,3,3), (T,3)
-    R_root = R_c2w[None] @ rotvec_to_rotmat(chunk.cam_root_orient)
-    p = chunk.cam_trans + J0[:, None, :]
+    R_root = R_c2w[None] @ rotvec_to_rotmat(root_cam)
+    p = trans_cam + J0[:, None, :]
     trans = torch.einsum("tij,btj->bti", R_c2w, p) + t_c2w[None] - J0[:, None, :]
     root = rotmat_to_rotvec(R_root)
     return hold_outside(root, chunk.mask), hold_outside(trans, chunk.mask)
-
-
-def camera_frame_init(chunk: Chunk) -> tuple[Tensor, Tensor]:
-    """The tracker's own parameters with identity cameras (the "PHALP+" baseline)."""
-    return hold_outside(chunk.cam_root_orient, chunk.mask), hold_outside(chunk.cam_trans, chunk.mask)

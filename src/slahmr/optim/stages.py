@@ -24,7 +24,7 @@ from ..body.base import BodyModel
 from ..geometry import rotvec_to_rotmat
 from . import losses
 from .lbfgs import RunLog, run_lbfgs
-from .scene import Chunk, camera_frame_init, hold_outside, world_init
+from .scene import Chunk, tracker_params, world_init
 
 log = logging.getLogger(__name__)
 
@@ -78,20 +78,20 @@ def _rigid(points_local: Tensor, J0: Tensor, root_orient: Tensor, trans: Tensor)
 def initial_state(chunk: Chunk, body: BodyModel, prior: PosePrior) -> tuple[FitState, dict[str, Tensor]]:
     """World initialisation at alpha = 1 and the two baseline phases.
 
-    Returns the initial state and ``{"phalp_joints": (B,T,22,3) camera-frame tracker joints,
-    "init_joints": (B,T,22,3) world joints of the initialisation}``.
+    The tracker's SMPL-convention parameters are first put onto the backend
+    (:func:`~slahmr.optim.scene.tracker_params`), at the mean shape. Returns the initial state and
+    ``{"phalp_joints": (B,T,22,3) camera-frame tracker joints, "init_joints": (B,T,22,3) world
+    joints of the initialisation}``.
     """
     dtype = chunk.keypoints.dtype
     B = chunk.B
     shape = body.mean_shape().to(dtype).expand(B, -1).clone()
     J0 = body.rest_joints(shape)[:, 0, :]
-    mask = chunk.mask
-    pose_cam = hold_outside(chunk.cam_pose_body, mask)
     with torch.no_grad():
+        croot, pose_cam, ctrans = tracker_params(chunk, body, shape)
         z = prior.encode(pose_cam)
         pose = prior.decode(z)
-        root, trans = world_init(chunk, J0)
-        croot, ctrans = camera_frame_init(chunk)
+        root, trans = world_init(chunk, croot, ctrans, J0)
         phalp = body.joints(croot, pose_cam, ctrans, shape[:, None])
         init = body.joints(root, pose, trans, shape[:, None])
     state = FitState(root, trans, z, pose, shape, torch.zeros((), dtype=dtype))

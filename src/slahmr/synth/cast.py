@@ -4,7 +4,8 @@ A *cast* animates people for :func:`slahmr.synth.demo.place_people` and turns th
 into the :class:`Truth` that the renderer, the simulated upstream and the ground-truth files use:
 
 * :class:`BodyCast` (``truth: body``): retargeted clips of the fits' body model (anny) with drawn
-  shapes; joints, keypoints and tracker parameters are the body model's own.
+  shapes; joints and keypoints are the body model's own, the tracker's parameters the same poses in
+  SMPL's convention (:func:`smpl_convention`), as a real tracker reports them.
 * :class:`SkeletonCast` (``truth: skeleton``): motion-capture skeletons scaled to drawn statures
   (:mod:`slahmr.synth.skeleton`); the body model is only *drawn*, retargeted to the skeleton.
 """
@@ -16,16 +17,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
 
 from .. import InputError
+from ..body.convention import SMPL_J0
 from .people import (
     CLIP_KINDS,
     Person,
     animate,
+    as_f64,
     body_frames,
     chain,
     get_clip,
     heading,
+    model_dtype,
     motion_joints,
     on_floor,
     random_shape,
@@ -61,10 +66,11 @@ class Truth:
     joints: np.ndarray  # (P, T, 22, 3) ground-truth joints, SMPL order
     keypoints: np.ndarray  # (P, T, 17, 3) ground-truth COCO-17 points
     root_orient: np.ndarray  # (P, T, 3) SMPL-convention world root orientation the tracker reports
-    pose_body: np.ndarray  # (P, T, 21, 3)
+    pose_body: np.ndarray  # (P, T, 21, 3) SMPL-convention body pose the tracker reports
     heights: np.ndarray  # (P,) statures, m
     mean_height: float  # the stature the tracker half assumes (m)
-    J0_ref: np.ndarray  # (3,) the pelvis offset of the tracker's cam_trans convention
+    J0_ref: np.ndarray  # (3,) the pelvis offset of the tracker's cam_trans convention (SMPL's mean J0)
+    tracker_pelvis: np.ndarray  # (P, T, 3) world pelvis of the SMPL-convention parameters (J0_ref + transl)
     meta: list[dict]  # per person, for meta.json
     licences: list[str]
 
@@ -106,15 +112,29 @@ class BodyCast:
         bf = body_frames(body, people)
         mean = body.mean_shape().double().numpy()
         P, T = len(people), self.spec.frames
+        smpl = [smpl_convention(body, p) for p in people]
+
+        def stack(i, shape):
+            return np.stack([x[i] for x in smpl]) if P else np.zeros((0, T) + shape)
+
         return Truth(
             drawn=people, joints=bf.joints.reshape(P, T, 22, 3), keypoints=bf.keypoints.reshape(P, T, 17, 3),
-            root_orient=np.stack([p.root_orient for p in people]) if P else np.zeros((0, T, 3)),
-            pose_body=np.stack([p.pose_body for p in people]) if P else np.zeros((0, T, 21, 3)),
+            root_orient=stack(0, (3,)), pose_body=stack(1, (21, 3)),
             heights=np.array([rest_height(body, p.shape) for p in people]), mean_height=rest_height(body, mean),
-            J0_ref=rest_pelvis(body, mean),
+            J0_ref=np.array(SMPL_J0), tracker_pelvis=stack(2, (3,)),
             meta=[{"name": p.name, "clips": list(p.clips), "shape": np.round(p.shape, 6).tolist()} for p in people],
             licences=sorted({get_clip(c, self.clips_file).licence for p in people for c in p.clips}),
         )
+
+
+def smpl_convention(body, person: Person) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A body-model person's world parameters as a tracker reports them, in SMPL's convention
+    (:meth:`slahmr.body.base.BodyModel.to_smpl`): ``(root_orient (T, 3), pose_body (T, 21, 3),
+    pelvis (T, 3))``, the pelvis SMPL's (``SMPL_J0 + transl``)."""
+    root, pose, trans, shape, J0 = (as_f64(x).to(model_dtype(body)) for x in (person.root_orient, person.pose_body, person.trans, person.shape, SMPL_J0))
+    with torch.no_grad():
+        root, pose, transl = body.to_smpl(root, pose, trans, J0, shape)
+    return root.double().numpy(), pose.double().numpy(), (transl + J0).double().numpy()
 
 
 def _skeleton_kind(content: str) -> str:
@@ -211,7 +231,7 @@ class SkeletonCast:
         return Truth(
             drawn=drawn, joints=stack(joints, (22, 3)), keypoints=stack(kps, (17, 3)), root_orient=stack(root, (3,)),
             pose_body=stack(pose, (21, 3)), heights=np.array([p.draw[1] for p in placed]), mean_height=sk.mean_stature(),
-            J0_ref=sk.SMPL_J0.copy(), meta=meta, licences=[self.store.licence] if P else [],
+            J0_ref=np.array(sk.SMPL_J0), tracker_pelvis=stack(joints, (22, 3))[:, :, 0], meta=meta, licences=[self.store.licence] if P else [],
         )
 
 

@@ -378,7 +378,7 @@ def generate(spec: SequenceSpec, out_dir: str | os.PathLike, overwrite: bool = F
         det = up.detected_frames(r_up, rend.visible_px, rend.own_px, kp_in.sum(-1) if P else np.zeros((0, T)), W, H,
                                  up.Detection(), noise.miss_rate) & active
         box_h = rend.boxes[..., 3] - rend.boxes[..., 1]
-        tracks = up.simulate_tracks(r_up, det, truth.root_orient, truth.pose_body, truth.pelvis, box_h, truth.heights,
+        tracks = up.simulate_tracks(r_up, det, truth.root_orient, truth.pose_body, truth.tracker_pelvis, box_h, truth.heights,
                                     truth.mean_height, truth.J0_ref, R, t, K, W, H, noise, spec.fps)
         paths.track_preds.mkdir()
         counts = {}

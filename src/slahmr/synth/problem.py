@@ -10,7 +10,8 @@ and position:
 * 2D keypoints: the body model's COCO-17 keypoints projected, plus pixel noise, confidences,
   random dropouts and truncation at the image border; people enter and leave the view;
 * tracker initialisation: camera-frame root orientation and pose with rotation noise, and a
-  camera-frame translation whose depth error is correlated over a track (scale/depth ambiguity);
+  camera-frame translation whose depth error is correlated over a track (scale/depth ambiguity),
+  reported in SMPL's convention as a real tracker's (``BodyModel.to_smpl``);
 * SfM cameras: the true cameras re-expressed in the first camera's frame and divided by an
   arbitrary scale (``true_alpha`` metres per SfM unit), with a small rotation noise.
 
@@ -234,9 +235,9 @@ def _observations(kp_w: Tensor, R: Tensor, tw: Tensor, K: Tensor, width: int, he
 
 def _tracker_init(body64: BodyModel, R: Tensor, tw: Tensor, R_root: Tensor, pose: Tensor, shape: Tensor, J: Tensor,
                   rot_noise: float, pose_noise: float, depth_noise: float, g: torch.Generator) -> tuple[Tensor, Tensor, Tensor]:
-    """The tracker's camera-frame initialisation ``(root_orient (B,T,3), pose_body (B,T,21,3),
-    trans (B,T,3))``: rotation noise, and a depth error correlated over each track (the tracker
-    assumes the mean shape)."""
+    """The tracker's camera-frame initialisation in SMPL's convention (``BodyModel.to_smpl``)
+    ``(root_orient (B,T,3), pose_body (B,T,21,3), transl (B,T,3))``: rotation noise, and a depth
+    error correlated over each track (the tracker assumes the mean shape)."""
     B, T, D = J.shape[0], J.shape[1], J.dtype
     R_cam_root = R[None] @ R_root
     noise = rotvec_to_rotmat(rot_noise * torch.randn(B, T, 3, generator=g, dtype=D))
@@ -245,7 +246,9 @@ def _tracker_init(body64: BodyModel, R: Tensor, tw: Tensor, R_root: Tensor, pose
     J0 = body64.rest_joints(torch.zeros_like(shape))[:, 0]
     pelvis_c = transform_points(R, tw, J[:, :, 0:1])[:, :, 0]
     depth_scale = 1 + depth_noise * (torch.randn(B, 1, 1, generator=g, dtype=D) + 0.3 * torch.randn(B, T, 1, generator=g, dtype=D))
-    return cam_root, cam_pose, pelvis_c * depth_scale - J0[:, None]
+    mean = torch.zeros_like(shape)[:, None]
+    J0_smpl = body64.smpl_pelvis(torch.zeros(B, T, 10, dtype=D))
+    return body64.to_smpl(cam_root, cam_pose, pelvis_c * depth_scale - J0[:, None], J0_smpl, mean)
 
 
 def _sfm_cameras(R: Tensor, tw: Tensor, g: torch.Generator) -> tuple[Tensor, Tensor]:

@@ -41,6 +41,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from .. import InputError, artifacts
+from ..body.convention import SMPL_J0, SMPL_REST_OFFSETS, smpl_rest_joints
 from ..body.kinematics import forward_kinematics
 from ..body.skeleton import COCO17, NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 from ..geometry import rotation_between, rotmat_to_rotvec, rotvec_to_rotmat
@@ -62,20 +63,6 @@ log = logging.getLogger(__name__)
 STEP = "synth_skeletons"
 SKELETONS_FILE = "skeletons.h5"
 J = {n: i for i, n in enumerate(SMPL_JOINTS)}
-
-# The SMPL neutral model's rest skeleton (J_regressor x v_template, zero shape; Loper et al. 2015):
-# each joint's offset from its parent, joint 0 the rest pelvis J0. Metres, SMPL model frame (x left,
-# y up, z forward). Rounded to 0.1 mm as tabulated in public SMPL-based code (e.g. HybrIK-style
-# analytic IK tables, PHC's smpl_humanoid.xml). Only the bone DIRECTIONS and J0 are used here.
-SMPL_REST_OFFSETS = np.array([
-    [-0.0018, -0.2233, 0.0282], [0.0695, -0.0914, -0.0068], [-0.0677, -0.0905, -0.0043], [-0.0025, 0.1090, -0.0267],
-    [0.0343, -0.3752, -0.0045], [-0.0383, -0.3826, -0.0089], [0.0055, 0.1352, 0.0011], [-0.0136, -0.3980, -0.0437],
-    [0.0158, -0.3984, -0.0423], [0.0015, 0.0529, 0.0254], [0.0264, -0.0558, 0.1193], [-0.0254, -0.0481, 0.1233],
-    [-0.0028, 0.2139, -0.0429], [0.0788, 0.1217, -0.0341], [-0.0818, 0.1188, -0.0386], [0.0052, 0.0650, 0.0513],
-    [0.0910, 0.0305, -0.0089], [-0.0960, 0.0326, -0.0091], [0.2596, -0.0128, -0.0275], [-0.2537, -0.0133, -0.0214],
-    [0.2492, 0.0090, -0.0012], [-0.2553, 0.0078, -0.0056],
-])  # fmt: skip
-SMPL_J0 = SMPL_REST_OFFSETS[0].copy()  # the pelvis offset of SMPL's `transl` convention (pelvis = J0 + transl)
 
 # Adult stature (m): ANSUR II, the 2012 Anthropometric Survey of U.S. Army Personnel (Gordon et al. 2014,
 # NATICK/TR-15/007), stature mean and standard deviation of 4,082 men and 1,986 women.
@@ -104,15 +91,6 @@ AXIAL_SEGMENTS = {"bandai-namco": {"pelvis": "Hips", "spine1": "Spine", "spine2"
 AXIAL = tuple(J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck", "head"))
 LIMBS = tuple(j for j in range(1, NUM_JOINTS) if j not in AXIAL)  # hips ... feet, collars ... wrists
 LIMB_CHILD = {j: SMPL_PARENTS.index(j) for j in LIMBS if j in SMPL_PARENTS}  # the one bone each non-leaf limb joint drives
-
-
-def smpl_rest_joints() -> np.ndarray:
-    """The SMPL neutral rest joints (22, 3), SMPL model frame, J0 at index 0."""
-    out = np.zeros((NUM_JOINTS, 3))
-    out[0] = SMPL_REST_OFFSETS[0]
-    for j in range(1, NUM_JOINTS):
-        out[j] = out[SMPL_PARENTS[j]] + SMPL_REST_OFFSETS[j]
-    return out
 
 
 def canonical_rest(bone_lengths: np.ndarray) -> np.ndarray:

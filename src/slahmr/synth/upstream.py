@@ -18,7 +18,8 @@ official ``track_preds`` layout. Errors follow how the real tools fail (``docs/s
 * ``cam_trans``: the official crop-camera convention of PHALP's export, i.e. the translation for
   a camera of focal ``f_d = 0.5 (W + H)`` at the image centre: the pelvis' pixel (with noise
   ``center_px``) is kept, its depth becomes ``z f_d / f`` times ``exp(e)``, and
-  ``cam_trans = pelvis' - J0`` with ``J0`` the body model's rest pelvis at its mean shape. The
+  ``cam_trans = pelvis' - J0`` with ``J0`` SMPL's rest pelvis at its mean shape (SMPL's ``transl``
+  convention; ``pelvis`` and the rotations are the SMPL-convention ones of the cast). The
   log-depth error ``e`` has a per-track part (the tracker half assumes a mean-sized body:
   ``height_bias`` times the log ratio of the mean to the true body height, plus
   N(0, ``depth_track``²)), a slow drift (``depth_drift``, 0.3 Hz) and a
@@ -186,8 +187,8 @@ def simulate_tracks(
 
     Args:
         det (P, T): detected frames; root_world (P, T, 3), pose_body (P, T, 21, 3), pelvis_world
-        (P, T, 3): the truth; box_h (P, T): box heights in pixels; body_height (P,): true rest
-        heights; J0_ref (3,): rest pelvis of the mean shape; R (T,3,3), t (T,3): true
+        (P, T, 3): the truth in SMPL's convention; box_h (P, T): box heights in pixels; body_height
+        (P,): true rest heights; J0_ref (3,): SMPL's mean rest pelvis; R (T,3,3), t (T,3): true
         world-to-camera; intrins (4,): true intrinsics.
     """
     P, T = det.shape

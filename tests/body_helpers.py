@@ -153,3 +153,13 @@ def check_interface(model) -> None:
     assert torch.allclose(t2, trans, atol=1e-5)
     r3, p3, t3 = model.from_smpl(root, pose, trans + 1.0, J0s, shape)
     assert torch.equal(r3, r) and torch.equal(p3, p) and torch.allclose(t3, t + 1.0, atol=1e-5)
+
+
+def random_smpl_body(folder: Path, seed: int = 3, dtype=None):
+    """An SMPL backend (float64) on a random SMPL model file written into ``folder``."""
+    import torch
+
+    from slahmr.body.smpl_body import SMPLBody
+
+    path = write_smpl_pkl(Path(folder) / "SMPL_NEUTRAL.pkl", random_model_arrays("smpl", seed=seed))
+    return SMPLBody.from_files(path, "smpl", "neutral", None, None, dtype=dtype or torch.float64)

@@ -1,11 +1,10 @@
-"""A tracker's SMPL convention on every backend: the rest alignment, the pelvis, the world placement."""
+"""A tracker's SMPL convention on every backend: the rest alignment, the rotations, the pelvis."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
-from body_helpers import random_model_arrays, write_smpl_pkl
+from body_helpers import random_smpl_body
 
 from slahmr.body.anny_body import AnnyBody
 from slahmr.body.base import local_rotmats
@@ -17,9 +16,7 @@ from slahmr.body.convention import (
 )
 from slahmr.body.kinematics import children, forward_kinematics
 from slahmr.body.skeleton import SMPL_JOINTS, SMPL_PARENTS
-from slahmr.body.smpl_body import SMPLBody
 from slahmr.geometry import rotvec_to_rotmat
-from slahmr.optim.scene import Chunk, tracker_params, world_init
 
 F64 = torch.float64
 J = {n: i for i, n in enumerate(SMPL_JOINTS)}
@@ -35,8 +32,7 @@ def anny():
 
 @pytest.fixture(scope="module")
 def smpl(tmp_path_factory):
-    path = write_smpl_pkl(tmp_path_factory.mktemp("smpl") / "SMPL_NEUTRAL.pkl", random_model_arrays("smpl", seed=3))
-    return SMPLBody.from_files(path, "smpl", "neutral", None, None, dtype=F64)
+    return random_smpl_body(tmp_path_factory.mktemp("smpl"))
 
 
 def random_smpl_params(n, seed=0):
@@ -114,41 +110,3 @@ def test_smpl_family_takes_the_rotations_as_they_are_and_the_pelvis_of_the_track
     r, p, t = smpl.from_smpl(root, pose, transl, J0s, smpl.mean_shape())
     assert torch.equal(r, root) and torch.equal(p, pose)
     assert torch.allclose(smpl.joints(r, p, t, smpl.mean_shape())[:, 0], J0s + transl, atol=1e-12)
-
-
-def _chunk(root_c, pose_c, transl_c, R_w2c, t_w2c, betas=None):
-    B, T = root_c.shape[:2]
-    return Chunk(
-        track_ids=[f"{b:03d}" for b in range(B)], frame_index=np.arange(T), vis=torch.ones(B, T, dtype=torch.int8),
-        keypoints=torch.zeros(B, T, 17, 3, dtype=F64), cam_R=R_w2c, cam_t=t_w2c,
-        intrins=torch.tensor([500.0, 500.0, 320.0, 240.0], dtype=F64).expand(T, 4), opt_scale=False,
-        cam_root_orient=root_c, cam_pose_body=pose_c, cam_trans=transl_c, fps=30.0, width=640, height=480, cam_betas=betas,
-    )
-
-
-@pytest.mark.parametrize("backend", ["anny", "smpl"])
-def test_a_track_lands_where_the_tracker_put_it(backend, anny, smpl):
-    """The tracker's pelvis is at a known camera-frame point; the world initialisation puts the body
-    there (SMPL family: its pelvis; anny: its hip centre on SMPL's hip centre)."""
-    body = {"anny": anny, "smpl": smpl}[backend]
-    B, T = 2, 3
-    g = torch.Generator().manual_seed(2)
-    root_c, pose_c = 0.3 * torch.randn(B, T, 3, generator=g, dtype=F64), 0.3 * torch.randn(B, T, 21, 3, generator=g, dtype=F64)
-    betas = torch.randn(B, T, 10, generator=g, dtype=F64)
-    J0s = body.smpl_pelvis(betas)
-    pelvis_c = torch.tensor([[0.4, -0.2, 4.0], [-1.0, 0.3, 7.5]], dtype=F64)[:, None].expand(B, T, 3)
-    R_w2c = rotvec_to_rotmat(0.2 * torch.randn(T, 3, generator=g, dtype=F64))
-    t_w2c = torch.randn(T, 3, generator=g, dtype=F64)
-    chunk = _chunk(root_c, pose_c, pelvis_c - J0s, R_w2c, t_w2c, betas)
-    shape = body.mean_shape().expand(B, -1)
-    root, pose, trans = tracker_params(chunk, body, shape)
-    root_w, trans_w = world_init(chunk, root, trans, body.rest_joints(shape)[:, 0])
-    X = body.joints(root_w, pose, trans_w, shape[:, None])
-    X_c = torch.einsum("tij,btkj->btki", R_w2c, X) + t_w2c[None, :, None]  # back to the camera frame
-    if backend == "smpl":
-        assert torch.allclose(X_c[:, :, 0], pelvis_c, atol=1e-9)
-    else:
-        hips_smpl = torch.from_numpy(smpl_rest_joints()[HIPS].mean(0) - SMPL_J0)
-        want = pelvis_c + (rotvec_to_rotmat(root_c) @ hips_smpl)
-        assert torch.allclose(X_c[:, :, HIPS].mean(2), want, atol=1e-9)
-        assert (X_c[:, :, 0] - pelvis_c).norm(dim=-1).max() < 0.08

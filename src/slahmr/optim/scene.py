@@ -7,8 +7,10 @@ Shapes: ``B`` tracks, ``T`` frames of the chunk, ``S`` shape size of the body ba
 * A track's *interval* is first..last detected frame inside the chunk; ``vis`` is ternary
   (-1 outside the interval, 0 occluded inside it, 1 detected) and the track mask is ``vis >= 0``.
 * The tracker's parameters are SMPL's (its pelvis at ``cam_trans + J0_smpl(betas)``, its rotations
-  posing SMPL's rest skeleton): :func:`tracker_params` puts them onto the backend
-  (:meth:`slahmr.body.base.BodyModel.from_smpl`), in the camera frame; that is the "PHALP+" baseline.
+  posing SMPL's rest skeleton) in the tracker's own camera (focal ``tracker_focal``, the principal
+  point at the image centre): :func:`tracker_params` moves the pelvis into the chunk's cameras
+  (:func:`from_tracker_camera`: same pixel, depth scaled by the focal ratio) and puts the parameters
+  onto the backend (:meth:`slahmr.body.base.BodyModel.from_smpl`); that is the "PHALP+" baseline.
 * World initialisation (the official main-branch fix): ``R_w = R_c2w R_cam`` and
   ``trans_w = R_c2w (trans_cam + J0) + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
 """
@@ -51,6 +53,7 @@ class Chunk:
     camera_method: str = ""
     dropped: dict[str, str] = field(default_factory=dict)  # track id -> reason
     cam_betas: Tensor | None = None  # (B,T,10) the tracker's SMPL betas (None: SMPL's mean shape)
+    tracker_focal: float | None = None  # px, the focal the tracker's cam_trans assume (None: the chunk's intrinsics)
 
     @property
     def mask(self) -> Tensor:
@@ -147,6 +150,7 @@ def load_chunk(
         camera_method=str(cams.attrs["method"]),
         dropped=dropped,
         cam_betas=t(tracks["betas"][keep][:, fi]),
+        tracker_focal=float(tracks.attrs["focal"]),
     )
 
 
@@ -162,11 +166,33 @@ def hold_outside(x: Tensor, mask: Tensor) -> Tensor:
     return out
 
 
+def from_tracker_camera(chunk: Chunk, p: Tensor) -> Tensor:
+    """Points of the tracker's camera (focal ``chunk.tracker_focal``, principal point at the image
+    centre, as PHALP's crop camera) -> the chunk's cameras: each keeps its pixel, and its depth
+    scales by ``f / f_tracker`` (``f`` the mean of ``fx``, ``fy``; a body's size in pixels fixes
+    ``depth / focal``). The identity when ``tracker_focal`` is None.
+
+    Args:
+        p (BxTx3): camera-frame points, metres.
+    Returns:
+        (BxTx3).
+    """
+    if chunk.tracker_focal is None:
+        return p
+    fd = chunk.tracker_focal
+    fx, fy, cx, cy = chunk.intrins.to(p.dtype).unbind(-1)  # (T,)
+    u = fd * p[..., 0] / p[..., 2] + 0.5 * chunk.width
+    v = fd * p[..., 1] / p[..., 2] + 0.5 * chunk.height
+    z = p[..., 2] * (0.5 * (fx + fy) / fd)
+    return torch.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], -1)
+
+
 def tracker_params(chunk: Chunk, body: BodyModel, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """The tracker's camera-frame parameters as the backend's, held constant outside each track's interval.
 
     The tracker's pelvis is ``cam_trans + J0_smpl`` (``J0_smpl``: :meth:`BodyModel.smpl_pelvis` of
-    its betas) and its rotations pose SMPL's rest skeleton; :meth:`BodyModel.from_smpl` converts both.
+    its betas) in the tracker's camera (:func:`from_tracker_camera` moves it into the chunk's), and
+    its rotations pose SMPL's rest skeleton; :meth:`BodyModel.from_smpl` converts both.
 
     Args:
         shape (BxS): the backend's shape of each person.
@@ -176,8 +202,8 @@ def tracker_params(chunk: Chunk, body: BodyModel, shape: Tensor) -> tuple[Tensor
     m = chunk.mask
     betas = chunk.cam_betas if chunk.cam_betas is not None else chunk.cam_trans.new_zeros(chunk.B, chunk.T, 10)
     J0_smpl = body.smpl_pelvis(hold_outside(betas, m))
-    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m),
-                          hold_outside(chunk.cam_trans, m), J0_smpl, shape[:, None])
+    pelvis = from_tracker_camera(chunk, hold_outside(chunk.cam_trans, m) + J0_smpl)
+    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m), pelvis - J0_smpl, J0_smpl, shape[:, None])
 
 
 def world_init(chunk: Chunk, root_cam: Tensor, trans_cam: Tensor, J0: Tensor) -> tuple[Tensor, Tensor]:

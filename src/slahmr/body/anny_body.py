@@ -261,10 +261,15 @@ def smpl_transfer(rest: Tensor, smpl_rest: Tensor) -> tuple[Tensor, Tensor]:
         rest (22x3): anny's SMPL-convention (T-pose) rest joints; smpl_rest (22x3): SMPL's.
     Returns:
         ``(Q (22x3x3), delta (3,))``: ``Q = rest_alignment(rest, smpl_rest)`` (each anny bone onto
-        SMPL's bone direction), and the root-frame offset ``delta`` that puts anny's hip centre where
-        SMPL's is (anny's pelvis joint sits 1.5 cm above its hips, SMPL's 9 cm).
+        SMPL's bone direction) except at the root, which keeps SMPL's rest orientation (``Q_0 = I``:
+        both rests stand in the model frame; the pelvis' bones cannot all be aligned -- the hips are
+        45 deg off in elevation -- and their least-squares rotation only tilts the pelvis by 9 deg,
+        0.5 mm worse in PA-MPJPE on the skeleton truth, docs/benchmarks.md); and the root-frame offset
+        ``delta`` that puts anny's hip centre where SMPL's is (anny's pelvis joint sits 1.5 cm above
+        its hips, SMPL's 9 cm).
     """
     Q = rest_alignment(rest, smpl_rest)
+    Q[0] = torch.eye(3, dtype=Q.dtype)
     hips = [_J["left_hip"], _J["right_hip"]]
     hip_smpl = smpl_rest[hips].mean(0) - smpl_rest[0]
     hip_anny = rest[hips].mean(0) - rest[0]

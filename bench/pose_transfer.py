@@ -91,7 +91,7 @@ def anny_joints(body, root: np.ndarray, pose: np.ndarray, shape, transfer: bool)
     z = torch.zeros(len(root), 3)
     with torch.no_grad():
         if transfer:
-            r, p, _ = body.from_smpl(r, p, z, z, s)
+            r, p, _ = body.from_smpl(r, p, z)
         return body.joints(r, p, z, s).double().numpy()
 
 

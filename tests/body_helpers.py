@@ -144,15 +144,14 @@ def check_interface(model) -> None:
     assert m64.joints(root.double(), pose.double(), trans.double(), shape.double()).dtype == torch.float64
     # a tracker's SMPL convention: from_smpl and to_smpl are inverse, and the backend's pose does not
     # depend on where the tracker's pelvis is
-    J0s = model.smpl_pelvis(torch.zeros(2, 3, 10, dtype=dt))
-    assert J0s.shape == (2, 3, 3)
-    r, p, t = model.from_smpl(root, pose, trans, J0s, shape)
-    assert r.shape == root.shape and p.shape == pose.shape and t.shape == trans.shape
-    r2, p2, t2 = model.to_smpl(r, p, t, J0s, shape)
+    assert model.smpl_pelvis(torch.zeros(2, 3, 10, dtype=dt)).shape == (2, 3, 3)
+    r, p, pel = model.from_smpl(root, pose, trans)
+    assert r.shape == root.shape and p.shape == pose.shape and pel.shape == trans.shape
+    r2, p2, pel2 = model.to_smpl(r, p, pel)
     assert torch.allclose(rotvec_to_rotmat(r2), Rr, atol=1e-5) and torch.allclose(rotvec_to_rotmat(p2), rotvec_to_rotmat(pose), atol=1e-5)
-    assert torch.allclose(t2, trans, atol=1e-5)
-    r3, p3, t3 = model.from_smpl(root, pose, trans + 1.0, J0s, shape)
-    assert torch.equal(r3, r) and torch.equal(p3, p) and torch.allclose(t3, t + 1.0, atol=1e-5)
+    assert torch.allclose(pel2, trans, atol=1e-5)
+    r3, p3, pel3 = model.from_smpl(root, pose, trans + 1.0)
+    assert torch.equal(r3, r) and torch.equal(p3, p) and torch.allclose(pel3, pel + 1.0, atol=1e-5)
 
 
 def random_smpl_body(folder: Path, seed: int = 3, dtype=None):

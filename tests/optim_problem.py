@@ -6,7 +6,6 @@ import numpy as np
 import torch
 
 from slahmr import artifacts
-from slahmr.body.convention import SMPL_J0
 from slahmr.geometry import project, rotmat_to_rotvec, rotvec_to_rotmat, transform_points
 from slahmr.optim.scene import Chunk
 from toy_body import ToyBody
@@ -49,7 +48,7 @@ def _make_problem(B, T, sfm_scale, seed, speed):
     kp_w = body(root, pose, trans, shape[:, None]).keypoints
     uv = project(transform_points(R, t_metric, kp_w), torch.tensor([500.0, 500.0, 320.0, 240.0]).expand(T, 4))
     kp = torch.cat([uv, torch.ones_like(uv[..., :1])], -1)
-    # tracker init in the camera frame (exact here), in SMPL's convention: the pelvis at SMPL_J0 + cam_trans
+    # tracker init in the camera frame (exact here)
     R_root_w = rotvec_to_rotmat(root)
     J0 = body.rest_joints(shape)[:, 0]
     cam_root = rotmat_to_rotvec(R[None] @ R_root_w)
@@ -57,7 +56,7 @@ def _make_problem(B, T, sfm_scale, seed, speed):
     chunk = Chunk(
         track_ids=[f"{b:03d}" for b in range(B)], frame_index=np.arange(T), vis=torch.ones(B, T, dtype=torch.int8),
         keypoints=kp, cam_R=R, cam_t=t_sfm, intrins=torch.tensor([500.0, 500.0, 320.0, 240.0]).expand(T, 4).clone(),
-        opt_scale=True, cam_root_orient=cam_root, cam_pose_body=pose, cam_trans=pelvis_c - torch.tensor(SMPL_J0),
+        opt_scale=True, cam_root_orient=cam_root, cam_pose_body=pose, cam_trans=pelvis_c - J0[:, None],
         fps=30.0, width=640, height=480,
     )
     truth = {"root": root, "trans": trans, "pose": pose, "shape": shape, "joints": body.joints(root, pose, trans, shape[:, None])}

@@ -73,8 +73,8 @@ def test_anny_bones_take_the_directions_the_smpl_pose_gives_smpls_bones(anny):
     mean = anny.mean_shape()
     J0s = anny.smpl_pelvis(torch.zeros(6, 10, dtype=F64))
     assert torch.allclose(J0s, torch.tensor(SMPL_J0, dtype=F64).expand(6, 3))  # anny is not SMPL: SMPL's mean pelvis
-    r, p, t = anny.from_smpl(root, pose, transl, J0s, mean)
-    X = anny.joints(r, p, t, mean)
+    r, p, pel = anny.from_smpl(root, pose, J0s + transl)
+    X = anny.joints(r, p, pel - anny.rest_joints(mean)[0], mean)
     _, S = forward_kinematics(local_rotmats(root, pose), torch.from_numpy(smpl_rest_joints()), SMPL_PARENTS)
     S = S + transl[:, None]  # SMPL's joints: its pelvis at SMPL_J0 + transl
     assert torch.allclose(S[:, 0], J0s + transl)
@@ -96,10 +96,10 @@ def test_anny_bones_take_the_directions_the_smpl_pose_gives_smpls_bones(anny):
     assert torch.allclose(X[:, HIPS].mean(1), S[:, HIPS].mean(1), atol=1e-9)
     assert 0.07 < float(delta.norm()) < 0.08
     # and back: what a tracker would report for anny's pose
-    r2, p2, t2 = anny.to_smpl(r, p, t, J0s, mean)
+    r2, p2, pel2 = anny.to_smpl(r, p, pel)
     assert torch.allclose(rotvec_to_rotmat(r2), rotvec_to_rotmat(root), atol=1e-9)
     assert torch.allclose(rotvec_to_rotmat(p2), rotvec_to_rotmat(pose), atol=1e-9)
-    assert torch.allclose(t2, transl, atol=1e-9)
+    assert torch.allclose(pel2, J0s + transl, atol=1e-9)
 
 
 def test_smpl_family_takes_the_rotations_as_they_are_and_the_pelvis_of_the_tracks_betas(smpl):
@@ -107,6 +107,5 @@ def test_smpl_family_takes_the_rotations_as_they_are_and_the_pelvis_of_the_track
     betas = torch.randn(3, 10, generator=torch.Generator().manual_seed(1), dtype=F64)
     J0s = smpl.smpl_pelvis(betas)
     assert torch.allclose(J0s, smpl.rest_joints(betas)[:, 0])
-    r, p, t = smpl.from_smpl(root, pose, transl, J0s, smpl.mean_shape())
-    assert torch.equal(r, root) and torch.equal(p, pose)
-    assert torch.allclose(smpl.joints(r, p, t, smpl.mean_shape())[:, 0], J0s + transl, atol=1e-12)
+    r, p, pel = smpl.from_smpl(root, pose, J0s + transl)
+    assert torch.equal(r, root) and torch.equal(p, pose) and torch.equal(pel, J0s + transl)

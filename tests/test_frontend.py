@@ -304,8 +304,8 @@ def test_associate_step_writes_tracks_and_keypoints(soccer_clip):
     model = load_body_model()
     mean = model.mean_shape().float().expand(4, -1)
     root, pose, transl = (torch.from_numpy(np.asarray(tr[k][0], np.float32)) for k in ("root_orient", "pose_body", "cam_trans"))
-    params = model.from_smpl(root, pose, transl, model.smpl_pelvis(torch.zeros(4, 10)), mean)
-    J = model.joints(*params, mean).double().numpy()
+    r, p, pelvis = model.from_smpl(root, pose, transl + model.smpl_pelvis(torch.zeros(4, 10)))
+    J = model.joints(r, p, pelvis - model.rest_joints(mean)[:, 0], mean).double().numpy()
     f = tr.attrs["focal"]
     hips = J[:, 1:3].mean(1)
     uv = f * hips[:, :2] / hips[:, 2:] + [300, 200]

@@ -47,8 +47,8 @@ def test_a_track_lands_where_the_tracker_put_it(backend, bodies):
     t_w2c = torch.randn(T, 3, generator=g, dtype=F64)
     chunk = _chunk(root_c, pose_c, pelvis_c - J0s, R_w2c, t_w2c, betas)
     shape = body.mean_shape().expand(B, -1)
-    root, pose, trans = tracker_params(chunk, body, shape)
-    root_w, trans_w = world_init(chunk, root, trans, body.rest_joints(shape)[:, 0])
+    root, pose, pelvis = tracker_params(chunk, body)
+    root_w, trans_w = world_init(chunk, root, pelvis, body.rest_joints(shape)[:, 0])
     X = body.joints(root_w, pose, trans_w, shape[:, None])
     X_c = torch.einsum("tij,btkj->btki", R_w2c, X) + t_w2c[None, :, None]  # back to the camera frame
     if backend == "smpl":
@@ -84,7 +84,5 @@ def test_the_world_initialisation_starts_from_the_chunks_camera(bodies):
     z = torch.zeros(B, T, 3, dtype=F64)
     chunk = _chunk(z, torch.zeros(B, T, 21, 3, dtype=F64), p_d - smpl.smpl_pelvis(torch.zeros(B, T, 10, dtype=F64)),
                    torch.eye(3, dtype=F64).expand(T, 3, 3), torch.zeros(T, 3, dtype=F64), tracker_focal=560.0)
-    shape = smpl.mean_shape().expand(B, -1)
-    root, pose, trans = tracker_params(chunk, smpl, shape)
-    X = smpl.joints(root, pose, trans, shape[:, None])
-    assert torch.allclose(X[:, :, 0], from_tracker_camera(chunk, p_d), atol=1e-12)
+    _, _, pelvis = tracker_params(chunk, smpl)
+    assert torch.allclose(pelvis, from_tracker_camera(chunk, p_d), atol=1e-12)

@@ -39,8 +39,8 @@ def test_joint_smoothness_respects_the_mask():
 def test_world_init_reproduces_the_camera_frame_body():
     chunk, truth, body = make_problem(sfm_scale=1.0)
     J0 = body.rest_joints(truth["shape"])[:, 0]
-    root_c, _, trans_c = tracker_params(chunk, body, truth["shape"])
-    root, trans = world_init(chunk, root_c, trans_c, J0)
+    root_c, _, pelvis_c = tracker_params(chunk, body)
+    root, trans = world_init(chunk, root_c, pelvis_c, J0)
     np.testing.assert_allclose(trans.numpy(), truth["trans"].numpy(), atol=1e-9)
     R_got, R_want = rotvec_to_rotmat(root), rotvec_to_rotmat(truth["root"])
     np.testing.assert_allclose(R_got.numpy(), R_want.numpy(), atol=1e-9)

@@ -45,6 +45,10 @@ class ToyBody(BodyModel):
     def shape_prior(self, shape):
         return (shape**2).sum(-1)
 
+    def smpl_pelvis(self, betas):
+        """The toy stands in for SMPL: a tracker's pelvis is ``cam_trans`` + its own mean rest pelvis."""
+        return self.rest_joints(self.mean_shape())[0].to(betas.dtype).expand(*betas.shape[:-1], 3)
+
     def rest_joints(self, shape):
         s = shape[..., 0:1, None]
         leg = shape[..., 1:2, None]

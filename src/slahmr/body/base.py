@@ -109,40 +109,38 @@ class BodyModel(torch.nn.Module, ABC):
         SMPL's (:meth:`from_smpl`)."""
         return None, None
 
-    def from_smpl(self, root_orient: Tensor, pose_body: Tensor, transl: Tensor, J0_smpl: Tensor, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """A tracker's SMPL-convention parameters -> this backend's, batch shapes broadcast.
+    def from_smpl(self, root_orient: Tensor, pose_body: Tensor, pelvis: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """A tracker's SMPL-convention pose and pelvis -> this backend's, batch shapes broadcast.
 
         Every bone takes the direction the SMPL pose gives SMPL's bone (global rotations
-        ``G_j Q_j``, :meth:`smpl_alignment`), and the pelvis goes to the tracker's pelvis
-        ``J0_smpl + transl`` plus ``G_0 delta`` (``G_0`` SMPL's root rotation).
+        ``G_j Q_j``, :meth:`smpl_alignment`), and this backend's pelvis goes to SMPL's plus
+        ``G_0 delta`` (``G_0`` SMPL's root rotation). Points, not translations: a tracker's pelvis
+        is ``J0_smpl + transl`` (:meth:`smpl_pelvis`), this backend's ``trans = pelvis - J0(shape)``.
 
         Args:
-            root_orient (...x3), pose_body (...x21x3), transl (...x3): SMPL's ``global_orient``,
-                ``body_pose`` and ``transl``; J0_smpl (...x3): the rest pelvis of the SMPL body they
-                were made with (:meth:`smpl_pelvis`); shape (...xS): this backend's shape.
+            root_orient (...x3), pose_body (...x21x3): SMPL's ``global_orient`` and ``body_pose``;
+                pelvis (...x3): SMPL's pelvis.
         Returns:
-            ``(root_orient (...x3), pose_body (...x21x3), trans (...x3))`` of this backend.
+            ``(root_orient (...x3), pose_body (...x21x3), pelvis (...x3))`` of this backend.
         """
         Q, delta = self.smpl_alignment()
-        pelvis = J0_smpl + transl
         if delta is not None:
-            pelvis = pelvis + (rotvec_to_rotmat(root_orient) @ delta.to(transl.dtype))
+            pelvis = pelvis + rotvec_to_rotmat(root_orient) @ delta.to(pelvis.dtype)
         root, pose = root_orient, as_pose21(pose_body)
         if Q is not None:
-            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(transl.dtype))))
-        return root, pose, pelvis - self.rest_joints(shape)[..., 0, :]
+            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(pelvis.dtype))))
+        return root, pose, pelvis
 
-    def to_smpl(self, root_orient: Tensor, pose_body: Tensor, trans: Tensor, J0_smpl: Tensor, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """The inverse of :meth:`from_smpl`: this backend's parameters -> SMPL-convention
-        ``(global_orient, body_pose, transl)`` (what a tracker would report; the same arguments)."""
+    def to_smpl(self, root_orient: Tensor, pose_body: Tensor, pelvis: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The inverse of :meth:`from_smpl`: this backend's pose and pelvis -> SMPL's
+        ``(global_orient, body_pose, pelvis)``, what a tracker would report."""
         Q, delta = self.smpl_alignment()
         root, pose = root_orient, as_pose21(pose_body)
         if Q is not None:
-            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(trans.dtype).transpose(-1, -2))))
-        pelvis = trans + self.rest_joints(shape)[..., 0, :]
+            root, pose = _split(rotmat_to_rotvec(realign_local(local_rotmats(root, pose), Q.to(pelvis.dtype).transpose(-1, -2))))
         if delta is not None:
-            pelvis = pelvis - (rotvec_to_rotmat(root) @ delta.to(trans.dtype))
-        return root, pose, pelvis - J0_smpl
+            pelvis = pelvis - rotvec_to_rotmat(root) @ delta.to(pelvis.dtype)
+        return root, pose, pelvis
 
 
 def _split(rotvecs: Tensor) -> tuple[Tensor, Tensor]:

@@ -12,7 +12,7 @@ Shapes: ``B`` tracks, ``T`` frames of the chunk, ``S`` shape size of the body ba
   (:func:`from_tracker_camera`: same pixel, depth scaled by the focal ratio) and puts the parameters
   onto the backend (:meth:`slahmr.body.base.BodyModel.from_smpl`); that is the "PHALP+" baseline.
 * World initialisation (the official main-branch fix): ``R_w = R_c2w R_cam`` and
-  ``trans_w = R_c2w (trans_cam + J0) + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
+  ``trans_w = R_c2w pelvis_cam + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
 """
 
 from __future__ import annotations
@@ -187,37 +187,34 @@ def from_tracker_camera(chunk: Chunk, p: Tensor) -> Tensor:
     return torch.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], -1)
 
 
-def tracker_params(chunk: Chunk, body: BodyModel, shape: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def tracker_params(chunk: Chunk, body: BodyModel) -> tuple[Tensor, Tensor, Tensor]:
     """The tracker's camera-frame parameters as the backend's, held constant outside each track's interval.
 
     The tracker's pelvis is ``cam_trans + J0_smpl`` (``J0_smpl``: :meth:`BodyModel.smpl_pelvis` of
     its betas) in the tracker's camera (:func:`from_tracker_camera` moves it into the chunk's), and
     its rotations pose SMPL's rest skeleton; :meth:`BodyModel.from_smpl` converts both.
 
-    Args:
-        shape (BxS): the backend's shape of each person.
     Returns:
-        ``(root_orient (BxTx3), pose_body (BxTx21x3), trans (BxTx3))``, camera frame, metres.
+        ``(root_orient (BxTx3), pose_body (BxTx21x3), pelvis (BxTx3))`` of the backend, camera frame,
+        metres (its ``trans`` is ``pelvis - J0(shape)``).
     """
     m = chunk.mask
     betas = chunk.cam_betas if chunk.cam_betas is not None else chunk.cam_trans.new_zeros(chunk.B, chunk.T, 10)
-    J0_smpl = body.smpl_pelvis(hold_outside(betas, m))
-    pelvis = from_tracker_camera(chunk, hold_outside(chunk.cam_trans, m) + J0_smpl)
-    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m), pelvis - J0_smpl, J0_smpl, shape[:, None])
+    pelvis = from_tracker_camera(chunk, hold_outside(chunk.cam_trans, m) + body.smpl_pelvis(hold_outside(betas, m)))
+    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m), pelvis)
 
 
-def world_init(chunk: Chunk, root_cam: Tensor, trans_cam: Tensor, J0: Tensor) -> tuple[Tensor, Tensor]:
+def world_init(chunk: Chunk, root_cam: Tensor, pelvis_cam: Tensor, J0: Tensor) -> tuple[Tensor, Tensor]:
     """Root orientation and translation of every track in the world frame at alpha = 1.
 
     Args:
-        root_cam, trans_cam (BxTx3): the backend's camera-frame root orientation and translation
+        root_cam, pelvis_cam (BxTx3): the backend's camera-frame root orientation and pelvis
             (:func:`tracker_params`); J0 (Bx3): rest pelvis position of each person's shape.
     Returns:
         ``(root_orient (BxTx3), trans (BxTx3))``, held constant outside each track's interval.
     """
     R_c2w, t_c2w = invert_rigid(chunk.cam_R, chunk.cam_t)  # (T,3,3), (T,3)
     R_root = R_c2w[None] @ rotvec_to_rotmat(root_cam)
-    p = trans_cam + J0[:, None, :]
-    trans = torch.einsum("tij,btj->bti", R_c2w, p) + t_c2w[None] - J0[:, None, :]
+    trans = torch.einsum("tij,btj->bti", R_c2w, pelvis_cam) + t_c2w[None] - J0[:, None, :]
     root = rotmat_to_rotvec(R_root)
     return hold_outside(root, chunk.mask), hold_outside(trans, chunk.mask)

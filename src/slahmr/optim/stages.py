@@ -88,11 +88,11 @@ def initial_state(chunk: Chunk, body: BodyModel, prior: PosePrior) -> tuple[FitS
     shape = body.mean_shape().to(dtype).expand(B, -1).clone()
     J0 = body.rest_joints(shape)[:, 0, :]
     with torch.no_grad():
-        croot, pose_cam, ctrans = tracker_params(chunk, body, shape)
+        croot, pose_cam, cpelvis = tracker_params(chunk, body)
         z = prior.encode(pose_cam)
         pose = prior.decode(z)
-        root, trans = world_init(chunk, croot, ctrans, J0)
-        phalp = body.joints(croot, pose_cam, ctrans, shape[:, None])
+        root, trans = world_init(chunk, croot, cpelvis, J0)
+        phalp = body.joints(croot, pose_cam, cpelvis - J0[:, None], shape[:, None])
         init = body.joints(root, pose, trans, shape[:, None])
     state = FitState(root, trans, z, pose, shape, torch.zeros((), dtype=dtype))
     return state, {"phalp_joints": phalp, "init_joints": init}

@@ -112,13 +112,14 @@ class BodyCast:
         bf = body_frames(body, people)
         mean = body.mean_shape().double().numpy()
         P, T = len(people), self.spec.frames
-        smpl = [smpl_convention(body, p) for p in people]
+        joints = bf.joints.reshape(P, T, 22, 3)
+        smpl = [smpl_convention(body, p, joints[i, :, 0]) for i, p in enumerate(people)]
 
         def stack(i, shape):
             return np.stack([x[i] for x in smpl]) if P else np.zeros((0, T) + shape)
 
         return Truth(
-            drawn=people, joints=bf.joints.reshape(P, T, 22, 3), keypoints=bf.keypoints.reshape(P, T, 17, 3),
+            drawn=people, joints=joints, keypoints=bf.keypoints.reshape(P, T, 17, 3),
             root_orient=stack(0, (3,)), pose_body=stack(1, (21, 3)),
             heights=np.array([rest_height(body, p.shape) for p in people]), mean_height=rest_height(body, mean),
             J0_ref=np.array(SMPL_J0), tracker_pelvis=stack(2, (3,)),
@@ -127,14 +128,14 @@ class BodyCast:
         )
 
 
-def smpl_convention(body, person: Person) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A body-model person's world parameters as a tracker reports them, in SMPL's convention
-    (:meth:`slahmr.body.base.BodyModel.to_smpl`): ``(root_orient (T, 3), pose_body (T, 21, 3),
-    pelvis (T, 3))``, the pelvis SMPL's (``SMPL_J0 + transl``)."""
-    root, pose, trans, shape, J0 = (as_f64(x).to(model_dtype(body)) for x in (person.root_orient, person.pose_body, person.trans, person.shape, SMPL_J0))
+def smpl_convention(body, person: Person, pelvis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A body-model person's world pose and ``pelvis`` (T, 3) as a tracker reports them, in SMPL's
+    convention (:meth:`slahmr.body.base.BodyModel.to_smpl`): ``(root_orient (T, 3), pose_body
+    (T, 21, 3), pelvis (T, 3))``, the pelvis SMPL's (``SMPL_J0 + transl``)."""
+    root, pose, pel = (as_f64(x).to(model_dtype(body)) for x in (person.root_orient, person.pose_body, pelvis))
     with torch.no_grad():
-        root, pose, transl = body.to_smpl(root, pose, trans, J0, shape)
-    return root.double().numpy(), pose.double().numpy(), (transl + J0).double().numpy()
+        out = body.to_smpl(root, pose, pel)
+    return tuple(x.double().numpy() for x in out)
 
 
 def _skeleton_kind(content: str) -> str:

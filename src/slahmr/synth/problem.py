@@ -243,12 +243,10 @@ def _tracker_init(body64: BodyModel, R: Tensor, tw: Tensor, R_root: Tensor, pose
     noise = rotvec_to_rotmat(rot_noise * torch.randn(B, T, 3, generator=g, dtype=D))
     cam_root = rotmat_to_rotvec(noise @ R_cam_root)
     cam_pose = pose + pose_noise * torch.randn(pose.shape, generator=g, dtype=D)
-    J0 = body64.rest_joints(torch.zeros_like(shape))[:, 0]
     pelvis_c = transform_points(R, tw, J[:, :, 0:1])[:, :, 0]
     depth_scale = 1 + depth_noise * (torch.randn(B, 1, 1, generator=g, dtype=D) + 0.3 * torch.randn(B, T, 1, generator=g, dtype=D))
-    mean = torch.zeros_like(shape)[:, None]
-    J0_smpl = body64.smpl_pelvis(torch.zeros(B, T, 10, dtype=D))
-    return body64.to_smpl(cam_root, cam_pose, pelvis_c * depth_scale - J0[:, None], J0_smpl, mean)
+    root, pose_s, pelvis = body64.to_smpl(cam_root, cam_pose, pelvis_c * depth_scale)
+    return root, pose_s, pelvis - body64.smpl_pelvis(torch.zeros(B, T, 10, dtype=D))
 
 
 def _sfm_cameras(R: Tensor, tw: Tensor, g: torch.Generator) -> tuple[Tensor, Tensor]:

@@ -142,3 +142,23 @@ def check_interface(model) -> None:
     assert torch.allclose(out.joints - J0[..., None, :] - trans[..., None, :], rotated, atol=1e-5)
     m64 = __import__("copy").deepcopy(model).to(torch.float64)
     assert m64.joints(root.double(), pose.double(), trans.double(), shape.double()).dtype == torch.float64
+    # a tracker's SMPL convention: from_smpl and to_smpl are inverse, and the backend's pose does not
+    # depend on where the tracker's pelvis is
+    assert model.smpl_pelvis(torch.zeros(2, 3, 10, dtype=dt)).shape == (2, 3, 3)
+    r, p, pel = model.from_smpl(root, pose, trans)
+    assert r.shape == root.shape and p.shape == pose.shape and pel.shape == trans.shape
+    r2, p2, pel2 = model.to_smpl(r, p, pel)
+    assert torch.allclose(rotvec_to_rotmat(r2), Rr, atol=1e-5) and torch.allclose(rotvec_to_rotmat(p2), rotvec_to_rotmat(pose), atol=1e-5)
+    assert torch.allclose(pel2, trans, atol=1e-5)
+    r3, p3, pel3 = model.from_smpl(root, pose, trans + 1.0)
+    assert torch.equal(r3, r) and torch.equal(p3, p) and torch.allclose(pel3, pel + 1.0, atol=1e-5)
+
+
+def random_smpl_body(folder: Path, seed: int = 3, dtype=None):
+    """An SMPL backend (float64) on a random SMPL model file written into ``folder``."""
+    import torch
+
+    from slahmr.body.smpl_body import SMPLBody
+
+    path = write_smpl_pkl(Path(folder) / "SMPL_NEUTRAL.pkl", random_model_arrays("smpl", seed=seed))
+    return SMPLBody.from_files(path, "smpl", "neutral", None, None, dtype=dtype or torch.float64)

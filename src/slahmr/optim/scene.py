@@ -6,8 +6,13 @@ Shapes: ``B`` tracks, ``T`` frames of the chunk, ``S`` shape size of the body ba
   units; the cameras map it to each frame as ``x_c = R_t x_w + alpha t_t``.
 * A track's *interval* is first..last detected frame inside the chunk; ``vis`` is ternary
   (-1 outside the interval, 0 occluded inside it, 1 detected) and the track mask is ``vis >= 0``.
+* The tracker's parameters are SMPL's (its pelvis at ``cam_trans + J0_smpl(betas)``, its rotations
+  posing SMPL's rest skeleton) in the tracker's own camera (focal ``tracker_focal``, the principal
+  point at the image centre): :func:`tracker_params` moves the pelvis into the chunk's cameras
+  (:func:`from_tracker_camera`: same pixel, depth scaled by the focal ratio) and puts the parameters
+  onto the backend (:meth:`slahmr.body.base.BodyModel.from_smpl`); that is the "PHALP+" baseline.
 * World initialisation (the official main-branch fix): ``R_w = R_c2w R_cam`` and
-  ``trans_w = R_c2w (cam_trans + J0) + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
+  ``trans_w = R_c2w pelvis_cam + t_c2w - J0`` with ``J0`` the shape's rest pelvis, at alpha = 1.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import torch
 from torch import Tensor
 
 from .. import InputError, artifacts
+from ..body.base import BodyModel
 from ..geometry import invert_rigid, rotmat_to_rotvec, rotvec_to_rotmat
 
 log = logging.getLogger(__name__)
@@ -46,6 +52,8 @@ class Chunk:
     height: int
     camera_method: str = ""
     dropped: dict[str, str] = field(default_factory=dict)  # track id -> reason
+    cam_betas: Tensor | None = None  # (B,T,10) the tracker's SMPL betas (None: SMPL's mean shape)
+    tracker_focal: float | None = None  # px, the focal the tracker's cam_trans assume (None: the chunk's intrinsics)
 
     @property
     def mask(self) -> Tensor:
@@ -141,6 +149,8 @@ def load_chunk(
         height=int(frames.attrs["height"]),
         camera_method=str(cams.attrs["method"]),
         dropped=dropped,
+        cam_betas=t(tracks["betas"][keep][:, fi]),
+        tracker_focal=float(tracks.attrs["focal"]),
     )
 
 
@@ -156,22 +166,55 @@ def hold_outside(x: Tensor, mask: Tensor) -> Tensor:
     return out
 
 
-def world_init(chunk: Chunk, J0: Tensor) -> tuple[Tensor, Tensor]:
+def from_tracker_camera(chunk: Chunk, p: Tensor) -> Tensor:
+    """Points of the tracker's camera (focal ``chunk.tracker_focal``, principal point at the image
+    centre, as PHALP's crop camera) -> the chunk's cameras: each keeps its pixel, and its depth
+    scales by ``f / f_tracker`` (``f`` the mean of ``fx``, ``fy``; a body's size in pixels fixes
+    ``depth / focal``). The identity when ``tracker_focal`` is None.
+
+    Args:
+        p (BxTx3): camera-frame points, metres.
+    Returns:
+        (BxTx3).
+    """
+    if chunk.tracker_focal is None:
+        return p
+    fd = chunk.tracker_focal
+    fx, fy, cx, cy = chunk.intrins.to(p.dtype).unbind(-1)  # (T,)
+    u = fd * p[..., 0] / p[..., 2] + 0.5 * chunk.width
+    v = fd * p[..., 1] / p[..., 2] + 0.5 * chunk.height
+    z = p[..., 2] * (0.5 * (fx + fy) / fd)
+    return torch.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], -1)
+
+
+def tracker_params(chunk: Chunk, body: BodyModel) -> tuple[Tensor, Tensor, Tensor]:
+    """The tracker's camera-frame parameters as the backend's, held constant outside each track's interval.
+
+    The tracker's pelvis is ``cam_trans + J0_smpl`` (``J0_smpl``: :meth:`BodyModel.smpl_pelvis` of
+    its betas) in the tracker's camera (:func:`from_tracker_camera` moves it into the chunk's), and
+    its rotations pose SMPL's rest skeleton; :meth:`BodyModel.from_smpl` converts both.
+
+    Returns:
+        ``(root_orient (BxTx3), pose_body (BxTx21x3), pelvis (BxTx3))`` of the backend, camera frame,
+        metres (its ``trans`` is ``pelvis - J0(shape)``).
+    """
+    m = chunk.mask
+    betas = chunk.cam_betas if chunk.cam_betas is not None else chunk.cam_trans.new_zeros(chunk.B, chunk.T, 10)
+    pelvis = from_tracker_camera(chunk, hold_outside(chunk.cam_trans, m) + body.smpl_pelvis(hold_outside(betas, m)))
+    return body.from_smpl(hold_outside(chunk.cam_root_orient, m), hold_outside(chunk.cam_pose_body, m), pelvis)
+
+
+def world_init(chunk: Chunk, root_cam: Tensor, pelvis_cam: Tensor, J0: Tensor) -> tuple[Tensor, Tensor]:
     """Root orientation and translation of every track in the world frame at alpha = 1.
 
     Args:
-        J0 (Bx3): rest pelvis position of each person's shape.
+        root_cam, pelvis_cam (BxTx3): the backend's camera-frame root orientation and pelvis
+            (:func:`tracker_params`); J0 (Bx3): rest pelvis position of each person's shape.
     Returns:
         ``(root_orient (BxTx3), trans (BxTx3))``, held constant outside each track's interval.
     """
     R_c2w, t_c2w = invert_rigid(chunk.cam_R, chunk.cam_t)  # (T,3,3), (T,3)
-    R_root = R_c2w[None] @ rotvec_to_rotmat(chunk.cam_root_orient)
-    p = chunk.cam_trans + J0[:, None, :]
-    trans = torch.einsum("tij,btj->bti", R_c2w, p) + t_c2w[None] - J0[:, None, :]
+    R_root = R_c2w[None] @ rotvec_to_rotmat(root_cam)
+    trans = torch.einsum("tij,btj->bti", R_c2w, pelvis_cam) + t_c2w[None] - J0[:, None, :]
     root = rotmat_to_rotvec(R_root)
     return hold_outside(root, chunk.mask), hold_outside(trans, chunk.mask)
-
-
-def camera_frame_init(chunk: Chunk) -> tuple[Tensor, Tensor]:
-    """The tracker's own parameters with identity cameras (the "PHALP+" baseline)."""
-    return hold_outside(chunk.cam_root_orient, chunk.mask), hold_outside(chunk.cam_trans, chunk.mask)

@@ -4,11 +4,13 @@
 #   stage2: smooth fit (pose, shape and the camera scale);
 #   stage3: motion prior (HuMoR rollout, floors, contacts; falls back to stage 2, flagged).
 FIT_RESOURCES = {1: dict(mem_mb=4000, runtime=30), 2: dict(mem_mb=4000, runtime=60), 3: dict(mem_mb=6000, runtime=120)}
-# {stage} and {init} are filled per stage below; {{...}} are Snakemake's own placeholders
+# One command for every stage: the stage and its --init come from params, fixed when each rule is
+# defined (a shell directive's Python expression is evaluated when the job runs, after the loop:
+# a loop variable in it would be the last stage's for every rule).
 FIT_SHELL = (
-    "slahmr fit --stage {stage} --frames {{input.frames:q}} --tracks {{input.tracks:q}} --keypoints {{input.keypoints:q}} "
-    "--cameras {{input.cameras:q}}{init} --out {{output:q}} --params {{params.fit:q}} --body {{params.body:q}} "
-    "--priors {{params.priors:q}} --seed {{params.seed}} 2> {{log:q}}"
+    "slahmr fit --stage {params.stage} --frames {input.frames:q} --tracks {input.tracks:q} --keypoints {input.keypoints:q} "
+    "--cameras {input.cameras:q} {params.init} --out {output:q} --params {params.fit:q} --body {params.body:q} "
+    "--priors {params.priors:q} --seed {params.seed} 2> {log:q}"
 )
 
 for _stage in FIT_STAGES:
@@ -22,6 +24,8 @@ for _stage in FIT_STAGES:
         output:
             f"{WORK}/{{dataset}}/{{seq}}/{{chunk}}/stage{_stage}.h5",
         params:
+            stage=_stage,
+            init=optional_input_arg("init"),
             fit=fit_params,
             body=body_section,
             priors=priors_section,
@@ -37,4 +41,4 @@ for _stage in FIT_STAGES:
         conda:
             ENV
         shell:
-            FIT_SHELL.format(stage=_stage, init=" --init {input.init:q}" if _stage > 1 else "")
+            FIT_SHELL

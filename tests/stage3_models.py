@@ -41,5 +41,5 @@ def stage2_start(B=2, T=30, seed=0, speed=0.03):
     p = step_params("fit", {"dtype": "float64", "stage1": {"steps": 5}, "stage2": {"steps": 8, "weights": {"pose_prior": 0.001}}})
     s0, _ = initial_state(chunk, body, prior)
     s1 = fit_stage1(chunk, body, s0, p["stage1"], p["lbfgs"], p["sigma_px"])
-    s2 = fit_stage2(chunk, body, prior, s1, p["stage2"], p["lbfgs"], p["sigma_px"])
+    s2 = fit_stage2(chunk, body, prior, s1, p["stage2"], p["lbfgs"], p["sigma_px"], objective="official")
     return chunk, truth, body, prior, s2, p

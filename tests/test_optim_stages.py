@@ -70,7 +70,7 @@ def test_stage2_recovers_the_camera_scale():
     state, base = initial_state(chunk, body, prior)
     s1 = fit_stage1(chunk, body, state, {"steps": 10, "weights": {"joints2d": 0.001, "joints3d_smooth": 1.0}}, LBFGS, 100.0)
     cfg2 = {"steps": 40, "opt_scale": True, "weights": {"joints2d": 0.001, "joints3d_smooth": 10.0, "pose_prior": 0.001, "shape_prior": 0.05}}
-    s2 = fit_stage2(chunk, body, prior, s1, cfg2, LBFGS, 100.0)
+    s2 = fit_stage2(chunk, body, prior, s1, cfg2, LBFGS, 100.0, objective="official")
     assert s2.alpha == pytest.approx(2.5, rel=0.05)
     e_init = (base["init_joints"] - truth["joints"]).norm(dim=-1).mean()
     e2 = (world_joints(body, s2) - truth["joints"]).norm(dim=-1).mean()
@@ -83,10 +83,10 @@ def test_scale_is_fixed_for_static_or_metric_cameras():
     prior = IdentityPosePrior(sigma=10.0)
     state, _ = initial_state(chunk, body, prior)
     cfg2 = {"steps": 3, "opt_scale": True, "weights": {"joints2d": 0.001, "joints3d_smooth": 10.0, "pose_prior": 0.001, "shape_prior": 0.05}}
-    s2 = fit_stage2(chunk, body, prior, state, cfg2, LBFGS, 100.0)
+    s2 = fit_stage2(chunk, body, prior, state, cfg2, LBFGS, 100.0, objective="official")
     assert s2.alpha == 1.0 and not s2.run.opt_scale  # the cameras forbid it, whatever the setting; recorded
     chunk.opt_scale = True
-    assert fit_stage2(chunk, body, prior, state, {**cfg2, "opt_scale": False}, LBFGS, 100.0).alpha == 1.0
+    assert fit_stage2(chunk, body, prior, state, {**cfg2, "opt_scale": False}, LBFGS, 100.0, objective="official").alpha == 1.0
 
 
 def test_divergence_restores_the_last_good_state_and_flags_it():

@@ -16,6 +16,7 @@ import torch
 from .. import InputError, artifacts
 from ..config import step_params
 from .io import (
+    fitted_stature,
     stage3_attrs,
     stage3_data,
     stage_attrs,
@@ -23,8 +24,9 @@ from .io import (
     state_from_artifact,
     write_stage,
 )
+from .ground import Ground, ground_from_cameras, ground_summary
 from .scene import load_chunk
-from .stages import fit_stage1, fit_stage2, initial_state, world_joints
+from .stages import StageGround, fit_stage1, fit_stage2, initial_state, world_joints
 
 log = logging.getLogger(__name__)
 
@@ -80,11 +82,13 @@ def run_fit(
     priors_cfg: Mapping[str, Any] | None = None,
     seed: int = 0,
     models=None,
+    ground: Ground | None = None,
 ) -> artifacts.Artifact:
     """Run stage 1, 2 or 3 and write its artifact.
 
     ``models`` reuses loaded models: (body, pose prior) for stages 1-2, (body, pose prior,
-    motion prior, initial-state GMM) for stage 3.
+    motion prior, initial-state GMM) for stage 3. ``ground`` replaces the cameras artifact's
+    ground plane (benchmarks: a known plane; the pipeline never passes one).
     """
     if stage not in (1, 2, 3):
         raise InputError(f"stage {stage}: slahmr fit runs stages 1, 2 and 3")
@@ -100,11 +104,13 @@ def run_fit(
     chunk = load_chunk(frames, tracks, keypoints, cameras, p["min_track_frames"], p["max_tracks"], dtype=dtype)
     log.info("%s: %d tracks x %d frames (%s cameras)", out, chunk.B, chunk.T, chunk.camera_method)
     inputs = {"frames": frames, "tracks": tracks, "keypoints": keypoints, "cameras": cameras}
+    scene_ground = stage_ground(cameras, ground, p["ground"])
     flags: list[str] = []
     record = {"fit": p, "body": dict(body_cfg or {}), "priors": dict(priors_cfg or {}), "seed": seed}
     if stage == 1:
         state, base = initial_state(chunk, body, prior)
         result = fit_stage1(chunk, body, state, p["stage1"], p["lbfgs"], p["sigma_px"])
+        result.run.ground = ground_summary(scene_ground.ground, scene_ground.reason, False, False)
         extra = {
             "baseline/phalp_joints": base["phalp_joints"],
             "baseline/init_joints": base["init_joints"],
@@ -119,14 +125,14 @@ def run_fit(
         _check_tracks(init, prev, chunk)
         inputs["init"] = init
         state = state_from_artifact(prev, dtype)
-        result = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"])
+        result = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"], objective=p["objective"], ground=scene_ground)
         extra = {}
     else:
-        return _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc)
+        return _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc, scene_ground)
     if result.run.diverged:
         flags.append(f"diverged at step {result.run.diverged_step}; kept the last good state")
     joints = world_joints(body, result)
-    data = stage_data(chunk, result, joints)
+    data = stage_data(chunk, result, joints, fitted_stature(body, result.shape))
     data.update({k: v.detach().numpy() for k, v in extra.items()})
     attrs = stage_attrs(stage, chunk, result.run, getattr(body, "name", "?"), getattr(prior, "kind", "?"), flags)
     art = write_stage(out, stage, data, attrs, record, inputs)
@@ -138,7 +144,15 @@ def run_fit(
     return art
 
 
-def _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc) -> artifacts.Artifact:
+def stage_ground(cameras: str | Path, given: Ground | None, cfg: Mapping[str, Any]) -> StageGround:
+    """The ground a stage uses: ``given``, else the cameras artifact's (None with the reason)."""
+    if given is not None:
+        return StageGround(given, "", cfg)
+    g, reason = ground_from_cameras(artifacts.read(cameras, "cameras"))
+    return StageGround(g, reason, cfg)
+
+
+def _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc, scene_ground) -> artifacts.Artifact:
     from .stage3 import fit_stage3
 
     if init is None:
@@ -151,9 +165,9 @@ def _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc) -> art
     inputs["init"] = init
     state = state_from_artifact(prev, chunk.keypoints.dtype)
     cfg = p["stage3"]
-    res = fit_stage3(chunk, body, prior, motion, init_gmm, state, cfg, p["lbfgs"], p["sigma_px"], objective=p["objective"])
+    res = fit_stage3(chunk, body, prior, motion, init_gmm, state, cfg, p["lbfgs"], p["sigma_px"], objective=p["objective"], ground=scene_ground)
     attrs = stage3_attrs(chunk, res, getattr(body, "name", "?"), getattr(prior, "kind", "?"), motion_desc, cfg["mode"])
-    art = write_stage(out, 3, stage3_data(chunk, res), attrs, record, inputs)
+    art = write_stage(out, 3, stage3_data(chunk, res, fitted_stature(body, res.state.shape)), attrs, record, inputs)
     log.info(
         "%s: stage 3 (%s, %s objective), %d steps, %d evaluations, %.1f s, alpha=%.4f, %d floor(s)%s",
         out, cfg["mode"], p["objective"], res.state.run.steps, res.state.run.evaluations, res.state.run.wall_time_s, res.state.alpha,

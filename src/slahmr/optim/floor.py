@@ -174,6 +174,36 @@ def body_up(root_orient: Tensor, mask: Tensor) -> Tensor:
     return up / up.norm().clamp_min(1e-9)
 
 
+def ground_floors(
+    joints: Tensor, mask: Tensor, n: Tensor, d: Tensor, cluster_gap: float = 0.5, min_points: int = 10
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Floors on a known ground ``n · x = d`` (metric, world), with the cluster rule for people on
+    several levels: each track's offset is the median of its lowest feet along ``n``; tracks are
+    clustered by offset (:func:`cluster_heights`, ``cluster_gap``); the cluster nearest to ``d`` is
+    the ground itself, every other cluster a floor parallel to it at its members' median offset.
+
+    Args:
+        joints (BxTx22x3) world joints; mask (BxT) frames to use (detected); n (3,) unit up; d ().
+    Returns:
+        ``(normals (Fx3), offsets (F,), index (B,) long, on_ground (F,) bool)`` (exactly one floor on the ground).
+    """
+    pts = lowest_feet(joints, mask, n)
+    B = len(pts)
+    off = torch.stack([(p @ n).median() if p.shape[0] else d for p in pts])
+    counts = torch.tensor([p.shape[0] for p in pts])
+    good = counts >= min(min_points, int(counts.max()))
+    labels = torch.zeros(B, dtype=torch.long)
+    labels[good] = cluster_heights(off[good], cluster_gap)
+    C = int(labels.max()) + 1
+    centre = torch.stack([off[(labels == c) & good].median() for c in range(C)])
+    for b in torch.nonzero(~good).flatten().tolist():  # too few points: the nearest cluster
+        labels[b] = int((centre - off[b]).abs().argmin())
+    on = torch.zeros(C, dtype=torch.bool)
+    on[int((centre - d).abs().argmin())] = True
+    offsets = torch.where(on, d.expand(C), centre)
+    return n.expand(C, 3).clone(), offsets, labels, on
+
+
 def initial_floors(chunk: Chunk, joints: Tensor, root_orient: Tensor, cfg: Mapping[str, Any]) -> tuple[Tensor, Tensor]:
     """The initial floor vector(s) (F,3) and each track's floor index (B,).
 

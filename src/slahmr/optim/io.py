@@ -19,8 +19,8 @@ def _np(x: torch.Tensor, dtype=np.float32) -> np.ndarray:
     return x.detach().cpu().numpy().astype(dtype)
 
 
-def stage_data(chunk: Chunk, state: FitState, joints: torch.Tensor) -> dict[str, Any]:
-    """The datasets every stage artifact shares."""
+def stage_data(chunk: Chunk, state: FitState, joints: torch.Tensor, stature: np.ndarray) -> dict[str, Any]:
+    """The datasets every stage artifact shares (``stature`` (B,): :func:`fitted_stature`)."""
     alpha = float(state.log_alpha.exp())
     data = {
         "track_ids": list(chunk.track_ids),
@@ -31,6 +31,7 @@ def stage_data(chunk: Chunk, state: FitState, joints: torch.Tensor) -> dict[str,
         "pose_body": _np(state.pose_body),
         "pose_latent": _np(state.pose_z),
         "shape": _np(state.shape),
+        "stature": np.asarray(stature, np.float32),
         "alpha": np.float64(alpha),
         "joints": _np(joints),
         "cam_R": _np(chunk.cam_R),
@@ -59,7 +60,20 @@ def stage_attrs(stage: int, chunk: Chunk, run: RunLog, body_backend: str, pose_p
         "height": chunk.height,
         "dropped_tracks": dict(chunk.dropped),
         "flags": list(flags),
+        "ground": dict(run.ground),
     }
+
+
+def fitted_stature(body, shape: torch.Tensor) -> np.ndarray:
+    """(B,) rest-mesh stature of each shape (m), NaN for a backend without a mesh."""
+    from .. import InputError
+    from ..evaluation.body_size import stature
+
+    try:
+        with torch.no_grad():
+            return stature(body, shape).double().numpy()
+    except InputError:
+        return np.full(shape.shape[0], np.nan)
 
 
 def state_from_artifact(art: artifacts.Artifact, dtype=torch.float32) -> FitState:
@@ -78,14 +92,15 @@ def state_from_artifact(art: artifacts.Artifact, dtype=torch.float32) -> FitStat
     )
 
 
-def stage3_data(chunk: Chunk, res) -> dict[str, Any]:
+def stage3_data(chunk: Chunk, res, stature: np.ndarray) -> dict[str, Any]:
     """The datasets of ``stage3.h5`` (a :class:`~slahmr.optim.stage3.Stage3Result`)."""
-    data = stage_data(chunk, res.state, res.joints)
+    data = stage_data(chunk, res.state, res.joints, stature)
     data.update(
         {
             "contacts": _np(res.contacts),
             "track_mask": res.track_mask.numpy().astype(bool),
             "floor_planes": _np(res.floors),
+            "floor_ground": res.floor_ground.numpy().astype(bool),
             "floor_index": res.floor_index.numpy().astype(np.int64),
             "latent_motion": _np(res.latents),
             "horizon": np.asarray(res.horizons, dtype=np.int64),

@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -42,6 +43,7 @@ class RunLog:
     converged: bool = False
     wall_time_s: float = 0.0
     opt_scale: bool = False  # whether alpha was a variable (set by the stage)
+    ground: dict[str, Any] = field(default_factory=dict)  # the stage's use of the ground (set by the stage; optim.ground.ground_summary)
     history: dict[str, list[float]] = field(default_factory=dict)  # term -> value after each step (weighted)
 
     def record(self, terms: Mapping[str, float]) -> None:

@@ -63,6 +63,18 @@ def joint_smoothness(joints: Tensor, mask: Tensor) -> Tensor:
     return 0.5 * (pair[..., None, None] * d * d).sum()
 
 
+def joint_acceleration(joints: Tensor, mask: Tensor) -> Tensor:
+    """``0.5 sum ||J_{t+1} - 2 J_t + J_{t-1}||^2`` over triplets of consecutive masked frames:
+    smoothness that leaves constant velocity free (stage 2's default objective).
+
+    Args:
+        joints (BxTxJx3), mask (BxT) bool.
+    """
+    trip = (mask[:, 2:] & mask[:, 1:-1] & mask[:, :-2]).to(joints.dtype)
+    a = joints[:, 2:] - 2.0 * joints[:, 1:-1] + joints[:, :-2]
+    return 0.5 * (trip[..., None, None] * a * a).sum()
+
+
 def shape_prior(energy_per_person: Tensor, n_frames: int) -> Tensor:
     """The official shape prior is ``sum(beta^2)`` scaled by the number of frames T."""
     return energy_per_person.sum() * n_frames

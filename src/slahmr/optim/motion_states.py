@@ -35,7 +35,7 @@ from ..body.base import BodyModel
 from ..geometry import rotmat_to_rotvec, rotvec_to_rotmat
 from ..priors.humor import HumorModel
 from ..priors.state import MotionState, build_states, cat_states, linear_velocity, transition_pairs
-from .floor import floor_from_vector
+from .floor import floor_from_vector, floor_to_vector
 from .prior_frame import canonical_prior_frames, params_to_frame
 from .track_time import TrackSync
 
@@ -132,6 +132,22 @@ class MotionStates:
         centre = -torch.einsum("bsji,bsj->bsi", cam_R, cam_t)
         self.cam_centre, self.cam_centre_vel = centre, linear_velocity(centre, self.fps, dim=-2)
         self.log_alpha_ref: Tensor | None = None  # set by init_vars: the scale at which shifts vanish
+        self.ground: tuple[Tensor, Tensor, Tensor] | None = None  # set_ground: (n (3,), d () SfM units, on_ground (F,))
+
+    def set_ground(self, n: Tensor, d: Tensor, on_ground: Tensor) -> None:
+        """Tie the floors ``on_ground`` (F,) bool to the scene's ground ``n · X = d`` (SfM units):
+        their plane is ``n · X = alpha d`` at every evaluation, not their variables
+        (:meth:`floor_vectors`)."""
+        self.ground = (n, d, on_ground.bool())
+
+    def floor_vectors(self, v: MotionVars) -> Tensor:
+        """(F,3) the official floor vectors in effect: the variables, those tied to the ground
+        (:meth:`set_ground`) replaced by ``alpha`` times the ground."""
+        if self.ground is None:
+            return v.floors
+        n, d, on = self.ground
+        g = floor_to_vector(n, v.log_alpha.exp() * d).to(v.floors.dtype)
+        return torch.where(on[:, None], g.expand_as(v.floors), v.floors)
 
     @property
     def per_frame(self) -> bool:
@@ -240,7 +256,7 @@ class MotionStates:
 
     def first_state(self, v: MotionVars) -> FirstState:
         """The canonical first state of every track and its prior frame."""
-        n, d = self.floors_of_tracks(v.floors)
+        n, d = self.floors_of_tracks(self.floor_vectors(v))
         J0 = self.body.rest_joints(v.shape)[:, 0]
         R0 = rotvec_to_rotmat(v.root_orient)
         shift = self.scale_shift(v)

@@ -32,13 +32,14 @@ from ..body.base import BodyModel
 from ..geometry import rotmat_to_rotvec
 from ..priors.humor import HumorModel
 from . import losses
-from .floor import initial_floors
+from .floor import floor_to_vector, ground_floors, initial_floors
+from .ground import ground_summary
 from .lbfgs import RunLog, weighted_total
 from .motion import MotionScene, Prediction, is_finite_prediction
 from .motion_solver import optimise
 from .motion_states import MotionVars
 from .scene import Chunk, hold_outside
-from .stages import FitState, scale_is_free, world_joints
+from .stages import FitState, StageGround, scale_is_free, world_joints
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +54,7 @@ class Stage3Result:
     track_mask: Tensor  # (B,T)
     floors: Tensor  # (F,3) official floor vectors
     floor_index: Tensor  # (B,)
+    floor_ground: Tensor  # (F,) bool: the floor is alpha x the scene's ground
     latents: Tensor  # (B,S-1,L)
     horizons: list[int] = field(default_factory=list)  # horizon of each step (index 0: the initial state)
     fallback: bool = False
@@ -152,6 +154,23 @@ def _fallback_reason(final: _Final, stage2_loss: float, stage2_data_error: float
     return ""
 
 
+def stage3_floors(chunk: Chunk, joints: Tensor, s2: FitState, cfg: Mapping[str, Any], ground: StageGround) -> tuple[Tensor, Tensor, Tensor]:
+    """The initial floors (F,3) official vectors, each track's floor (B,) and which floors are the
+    scene's ground (F,) bool: with a ground, the floors on it (:func:`~slahmr.optim.floor.ground_floors`
+    at stage 2's alpha; the problem then ties them to alpha, ``MotionStates.set_ground``), else the
+    floors fitted to stage 2's feet (:func:`~slahmr.optim.floor.initial_floors`, none on the ground).
+
+    Args:
+        joints (B,T,22,3): stage 2's world joints; s2: stage 2's state; cfg: ``steps.fit.stage3.floor``.
+    """
+    if ground.ground is None:
+        floors, index = initial_floors(chunk, joints, s2.root_orient, cfg)
+        return floors, index, torch.zeros(floors.shape[0], dtype=torch.bool)
+    n_g, d_g = ground.tensors(joints.dtype)
+    n, offs, index, on = ground_floors(joints, chunk.vis == 1, n_g, s2.alpha * d_g, cfg["cluster_gap"], cfg["min_points"])
+    return floor_to_vector(n, offs), index, on
+
+
 # ---------------------------------------------------------------------------------------------
 # the stage
 
@@ -168,13 +187,16 @@ def fit_stage3(
     sigma: float,
     *,
     objective: str,
+    ground: StageGround | None = None,
 ) -> Stage3Result:
     """Run stage 3 on one chunk from stage 2's state; never raises for numerical failures (falls back).
 
     Args:
         cfg: ``steps.fit.stage3`` (:func:`stage3_config` is applied here); lbfgs: ``steps.fit.lbfgs``
             (``cfg["max_iter"]``, if set, overrides its ``max_iter``); sigma: ``steps.fit.sigma_px``;
-            objective: ``steps.fit.objective`` (``default`` or ``official``).
+            objective: ``steps.fit.objective`` (``default`` or ``official``); ground: the scene's
+            ground (default objective: the floor of the people on it is alpha x the ground,
+            :func:`~slahmr.optim.floor.ground_floors`; elsewhere the floors fitted to stage 2's feet).
     """
     cfg = stage3_config(cfg)
     weights = {k: float(w) for k, w in cfg["weights"].items()}
@@ -185,11 +207,15 @@ def fit_stage3(
     t0 = time.perf_counter()
     s2 = s2.detached()
     j2 = world_joints(body, s2)
-    floors, floor_index = initial_floors(chunk, j2, s2.root_orient, cfg["floor"])
+    g = ground or StageGround()
+    use_ground = objective != "official" and g.ground is not None
+    floors, floor_index, on_ground = stage3_floors(chunk, j2, s2, cfg["floor"], g if use_ground else StageGround())
     scene = MotionScene(
         chunk, body, pose_prior, motion, init_gmm, floor_index, objective=objective, fps=cfg["fps"], sigma=sigma,
         contact_threshold=cfg["contact_height_threshold"],
     )
+    if use_ground:
+        scene.states.set_ground(*g.tensors(j2.dtype), on_ground)
     if abs(chunk.fps - scene.fps) > 0.01 * scene.fps:
         log.warning("chunk at %.2f fps, the motion prior works at %.2f fps: velocities use the prior's rate", chunk.fps, scene.fps)
     v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
@@ -219,12 +245,14 @@ def fit_stage3(
         state, joints, mask, floors_out, latents = s2, j2, chunk.mask.clone(), v0.floors, z2.detach()
     else:
         state, joints, contacts, mask = result_from_prediction(scene, v, final.p)
-        floors_out, latents = v.floors.detach(), final.p.latents.detach()
+        floors_out, latents = scene.states.floor_vectors(v).detach(), final.p.latents.detach()
     run.wall_time_s = time.perf_counter() - t0
     run.opt_scale = opt_scale
+    why = "" if use_ground else (g.reason if objective != "official" else "the official objective has no ground")
+    run.ground = ground_summary(g.ground, why, objective != "official", use_ground, alpha_start=s2.alpha)
     state.run = run
     return Stage3Result(
-        state=state, joints=joints, contacts=contacts, track_mask=mask, floors=floors_out, floor_index=floor_index,
+        state=state, joints=joints, contacts=contacts, track_mask=mask, floors=floors_out, floor_index=floor_index, floor_ground=on_ground,
         latents=latents, horizons=horizons, fallback=bool(reason), fallback_reason=reason, flags=flags,
         data_error_px2=final.data_error_px2, stage2_data_error_px2=e2, schedule_log=slog, max_defect_m=final.max_defect_m,
         loss=final.loss, stage2_loss=L2,

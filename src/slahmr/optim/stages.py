@@ -13,6 +13,7 @@ Shapes: ``B`` people, ``T`` frames, ``S`` shape size, ``D`` pose-variable size.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -21,8 +22,9 @@ import torch
 from torch import Tensor
 
 from ..body.base import BodyModel
-from ..geometry import rotvec_to_rotmat
+from ..geometry import camera_centers, rotvec_to_rotmat
 from . import losses
+from .ground import Ground, GroundAlpha, foot_heights, ground_alpha, ground_contact, ground_summary, rescale_world
 from .lbfgs import RunLog, run_lbfgs
 from .scene import Chunk, camera_frame_init, hold_outside, world_init
 
@@ -134,43 +136,107 @@ def fit_stage1(chunk: Chunk, body: BodyModel, state: FitState, cfg: Mapping[str,
     return FitState(root.detach(), trans.detach(), s.pose_z, s.pose_body, s.shape, s.log_alpha, run)
 
 
+OBJECTIVES = ("default", "official")
+
+
+@dataclass
+class StageGround:
+    """What a stage knows of the scene's ground (:mod:`slahmr.optim.ground`): the plane (None with
+    the reason) and the settings ``steps.fit.ground``."""
+
+    ground: Ground | None = None
+    reason: str = "no ground given"
+    cfg: Mapping[str, Any] = field(default_factory=dict)
+
+    def tensors(self, dtype: torch.dtype) -> tuple[Tensor, Tensor] | None:
+        return None if self.ground is None else self.ground.tensors(dtype)
+
+    def closed_form_alpha(self, chunk: Chunk, joints: Tensor, alpha: float) -> GroundAlpha:
+        """α from the stance feet of world joints (B,T,22,3) at scale ``alpha`` (:func:`ground_alpha`)."""
+        c = self.cfg
+        return ground_alpha(
+            joints, alpha, chunk.cam_R, chunk.cam_t, chunk.vis == 1, self.ground, chunk.fps,
+            max_speed=float(c["stance_speed"]), min_frames=int(c["min_frames"]),
+        )
+
+
 def stage2_terms(
-    chunk: Chunk, body: BodyModel, prior: PosePrior, root: Tensor, trans: Tensor, z: Tensor, shape: Tensor, log_alpha: Tensor, sigma: float
+    chunk: Chunk, body: BodyModel, prior: PosePrior, root: Tensor, trans: Tensor, z: Tensor, shape: Tensor, log_alpha: Tensor, sigma: float,
+    *, objective: str = "official", ground: tuple[Tensor, Tensor] | None = None, ground_sigma: float = 0.1,
 ) -> dict[str, Tensor]:
     """The unweighted terms of the stage-2 objective.
 
+    ``official``: the 2D term, joint smoothness on first differences, pose and shape priors (the
+    paper's). ``default``: second differences instead of first (``joints3d_accel``: constant speed
+    is free, so the smoothness does not pull the scale down), and, with a ground ``(n (3,), d ())``
+    (SfM units), the lowest foot of every detected frame on the metric floor ``n · X = α d``
+    (``ground``, :func:`~slahmr.optim.ground.ground_contact`).
+
     Args:
-        root, trans (BxTx3), z (BxTxD) pose variable, shape (BxS), log_alpha (); sigma: robust 2D scale (px).
+        root, trans (BxTx3), z (BxTxD) pose variable, shape (BxS), log_alpha (); sigma: robust 2D scale (px);
+        ground_sigma: robust scale of the ground term (m).
     """
     mask = chunk.mask
     pose = prior.decode(z)
     joints, keypoints = body.joints_keypoints(root, pose, trans, shape[:, None])  # the fast path: no mesh
-    return {
-        "joints2d": losses.reprojection(keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask),
-        "joints3d_smooth": losses.joint_smoothness(joints, mask),
-        "pose_prior": losses.masked_sum(prior.energy(z), mask),
-        "shape_prior": losses.shape_prior(body.shape_prior(shape), chunk.T),
-    }
+    alpha = log_alpha.exp()
+    out = {"joints2d": losses.reprojection(keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, alpha, sigma, mask)}
+    if objective == "official":
+        out["joints3d_smooth"] = losses.joint_smoothness(joints, mask)
+    else:
+        out["joints3d_accel"] = losses.joint_acceleration(joints, mask)
+    out["pose_prior"] = losses.masked_sum(prior.energy(z), mask)
+    out["shape_prior"] = losses.shape_prior(body.shape_prior(shape), chunk.T)
+    if objective != "official" and ground is not None:
+        n, d = ground
+        out["ground"] = ground_contact(foot_heights(joints, n, alpha * d), chunk.vis == 1, ground_sigma)
+    return out
 
 
 def fit_stage2(
-    chunk: Chunk, body: BodyModel, prior: PosePrior, state: FitState, cfg: Mapping[str, Any], lbfgs: Mapping[str, Any], sigma: float
+    chunk: Chunk, body: BodyModel, prior: PosePrior, state: FitState, cfg: Mapping[str, Any], lbfgs: Mapping[str, Any], sigma: float,
+    *, objective: str, ground: StageGround | None = None,
 ) -> FitState:
-    """Smooth fit: root, translation, pose variable, shape and (if allowed) log alpha."""
+    """Smooth fit: root, translation, pose variable, shape and (if allowed) log alpha.
+
+    With the default objective and a ground, α starts at its closed-form value from the input
+    state's stance feet (the translations moved so that every camera-frame position stays,
+    :func:`~slahmr.optim.ground.rescale_world`) and the ground term holds the feet on the metric
+    floor; without a ground the default objective runs without both, which the run log's
+    ``ground`` records (``used: false`` and the reason).
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective {objective!r}: one of {OBJECTIVES}")
+    g = ground or StageGround()
     s = state.detached()
+    opt_scale = scale_is_free(chunk, cfg)
+    use_ground = objective != "official" and g.ground is not None
+    estimate = None
+    if use_ground and opt_scale:
+        estimate = g.closed_form_alpha(chunk, world_joints(body, s), s.alpha)
+        if math.isfinite(estimate.alpha):
+            c = camera_centers(chunk.cam_R, chunk.cam_t)
+            s.trans = hold_outside(rescale_world(s.trans, c, s.alpha, estimate.alpha), chunk.mask)
+            s.log_alpha = torch.log(torch.as_tensor(estimate.alpha, dtype=s.log_alpha.dtype))
     root, trans, z, shape = _param(s.root_orient), _param(s.trans), _param(s.pose_z), _param(s.shape)
     log_alpha = s.log_alpha.detach().clone()
     params = [root, trans, z, shape]
-    opt_scale = scale_is_free(chunk, cfg)
     if opt_scale:
         log_alpha = _param(log_alpha)
         params.append(log_alpha)
+    gt = g.tensors(chunk.keypoints.dtype) if use_ground else None
+    gsig = float(g.cfg.get("sigma_m", 0.1))
 
     def terms():
-        return stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma)
+        return stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma, objective=objective, ground=gt, ground_sigma=gsig)
 
     run = run_lbfgs(params, terms, _weights(cfg), cfg["steps"], desc="stage 2 (smooth fit)", **lbfgs)
     run.opt_scale = opt_scale
+    applies = objective != "official"
+    reason = "" if use_ground else (g.reason if applies else "the official objective has no ground")
+    if use_ground and estimate is not None and not math.isfinite(estimate.alpha):
+        reason = f"too few foot frames for the closed-form alpha ({estimate.frames}); alpha starts at stage 1's"
+    run.ground = ground_summary(g.ground, reason, applies, use_ground, estimate, alpha_input=state.alpha, alpha_start=s.alpha)
     with torch.no_grad():
         pose = prior.decode(z)
     return FitState(root.detach(), trans.detach(), z.detach(), pose, shape.detach(), log_alpha.detach(), run)

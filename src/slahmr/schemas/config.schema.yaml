@@ -286,7 +286,10 @@ $defs:
           the formulation of the objective (docs/optimisation.md, "The two objectives"). default: stage 3 with every
           frame's state a variable started at stage 2's trajectory, tied to HuMoR's decoder by the continuity term, the
           positions anchored to the alpha-scaled camera centres and the latents amortised by HuMoR's encoder; official:
-          the paper's, one HuMoR rollout per track from its first state (the continuity weight is unused)
+          the paper's, one HuMoR rollout per track from its first state (the continuity weight is unused). Stage 2
+          (default): joint smoothness on second differences and, where the scene has a ground, the closed-form start
+          of alpha and the ground term; official: the paper's stage 2 (first differences, no ground). Stage 3 (default,
+          with a ground): the floor is alpha x the ground
       dtype: {enum: [float32, float64], default: float32}
       threads: {type: integer, minimum: 1, default: 1, description: "torch threads of one fit job (1: intra-op threading only slows these small operations; Snakemake runs chunks in parallel instead)"}
       min_track_frames:
@@ -296,6 +299,18 @@ $defs:
         description: a track needs more than this many detected frames in the chunk (official MIN_TRACK_LEN)
       max_tracks: {type: integer, minimum: 1, default: 12, description: official MAX_NUM_TRACKS}
       sigma_px: {type: number, exclusiveMinimum: 0, default: 100, description: Geman-McClure scale of the 2D term}
+      ground:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: >
+          the scene's ground, the plane the cameras step fits to the SfM points (default objective; docs/optimisation.md,
+          "The ground and the scale"). Without one the stages run without it, recorded in the artifacts' `ground`
+          attribute and the tables
+        properties:
+          sigma_m: {type: number, exclusiveMinimum: 0, default: 0.1, description: "Geman-McClure scale of the ground term (m)"}
+          stance_speed: {type: number, exclusiveMinimum: 0, default: 0.3, description: "m/s: the lowest foot is in stance below this world speed (closed-form alpha)"}
+          min_frames: {type: integer, minimum: 1, default: 10, description: "the closed-form alpha needs this many usable foot frames"}
       lbfgs:
         type: object
         default: {}
@@ -334,9 +349,11 @@ $defs:
             additionalProperties: false
             properties:
               joints2d: {$ref: "#/$defs/fit_weight", default: 0.001}
-              joints3d_smooth: {$ref: "#/$defs/fit_weight", default: 10.0}
+              joints3d_smooth: {$ref: "#/$defs/fit_weight", default: 10.0, description: "official objective: first differences of the joints"}
+              joints3d_accel: {$ref: "#/$defs/fit_weight", default: 10.0, description: "default objective: second differences of the joints (not official)"}
               pose_prior: {$ref: "#/$defs/fit_weight", default: 0.04}
               shape_prior: {$ref: "#/$defs/fit_weight", default: 0.05, description: multiplied by the number of frames T}
+              ground: {$ref: "#/$defs/fit_weight", default: 1000.0, description: "default objective with a ground: the lowest foot of each detected frame on alpha x the ground (not official)"}
       stage3:
         type: object
         default: {}

@@ -12,6 +12,7 @@ _FIT_FIELDS = (
     Field("pose_body", "float32", ("B", "T", 21, 3), "body joint rotations 1..21, axis-angle", unit="rad"),
     Field("pose_latent", "float32", ("B", "T", None), "the pose prior's variable (VPoser latent, or the pose feature of the open prior)"),
     Field("shape", "float32", ("B", None), "per-person shape of the body backend"),
+    Field("stature", "float32", ("B",), "stature of each fitted body: the extent of its rest mesh along the model's up axis (NaN for a backend without a mesh)", unit="m", allow_nan=True),
     Field("alpha", "float64", (), "camera scale: world-to-camera is x_c = R x_w + alpha t (t of cameras.h5)"),
     Field("joints", "float32", ("B", "T", 22, 3), "the 22 SMPL joints", unit="m (alpha-scaled world)", frame=_WORLD),
     Field("cam_R", "float32", ("T", 3, 3), "world-to-camera rotation", frame="world -> camera"),
@@ -35,11 +36,19 @@ _FIT_ATTRS = (
     Attr("height", "int", "frame height", unit="px"),
     Attr("dropped_tracks", "json", "track id -> reason, for tracks of tracks.h5 not fitted in this chunk"),
     Attr("flags", "json", "list of notable events (e.g. 'diverged', 'fallback_to_stage2')"),
+    Attr(
+        "ground",
+        "json",
+        "the scene's ground and this stage's use of it (docs/optimisation.md, 'The ground and the scale'): status "
+        "(found, oracle or none), reason (why none or unused), normal and offset of the plane n.X = d (SfM units), applies "
+        "(the stage's objective uses a ground), used, closed_form (stage 2: alpha, frames, stance, per_track, spread of "
+        "the closed-form scale), alpha_input and alpha_start (stage 2: the input's alpha and the one it started at)",
+    ),
 )
 
 STAGE1 = Schema(
     step="stage1",
-    version=1,
+    version=2,
     doc="Stage 1 (root fit): world initialisation of every track, then root orientation and translation fitted "
     "to the 2D keypoints. Also holds the two baselines of the ablation: the tracker's camera-frame output "
     "('PHALP+', identity cameras) and its placement in the world at alpha = 1 ('PHALP+ w/ SfM').",
@@ -56,7 +65,7 @@ STAGE1 = Schema(
 )
 STAGE2 = Schema(
     step="stage2",
-    version=1,
+    version=2,
     doc="Stage 2 (smooth fit): adds body pose, shape and the camera scale alpha, with pose and shape priors "
     "and joint smoothness.",
     dims={"B": "tracks", "T": "frames of the chunk"},
@@ -66,7 +75,7 @@ STAGE2 = Schema(
 
 STAGE3 = Schema(
     step="stage3",
-    version=2,
+    version=3,
     doc="Stage 3 (motion prior): every track rolled out by the HuMoR motion prior from an optimised first state "
     "and transition latents (or, by default, per-frame states tied by the decoder), with floor(s), contacts and the "
     "camera scale (docs/optimisation.md). The world-frame "
@@ -77,7 +86,8 @@ STAGE3 = Schema(
     + (
         Field("contacts", "float32", ("B", "T", 22), "contact probability of each SMPL joint (HuMoR's 9 contact joints; 0 elsewhere and outside the track)"),
         Field("track_mask", "bool", ("B", "T"), "frames covered by the track's rollout (its interval)"),
-        Field("floor_planes", "float32", ("F", 3), "floor planes as the official 3-vector: unit up normal (n_y <= 0) times offset d, plane n.x = d", unit="m", frame=_WORLD),
+        Field("floor_planes", "float32", ("F", 3), "floor planes as the official 3-vector: unit up normal (n_y <= 0) times offset d, plane n.x = d (default objective with a ground: floor_ground's is alpha x the ground)", unit="m", frame=_WORLD),
+        Field("floor_ground", "bool", ("F",), "the floor is the scene's ground (alpha x the SfM plane, not a free variable)"),
         Field("floor_index", "int64", ("B",), "floor plane of each track"),
         Field("latent_motion", "float32", ("B", None, None), "transition latents (B, S-1, L), track time (step s -> s+1 from each track's first frame)"),
         Field("horizon", "int64", ("K",), "rollout horizon (frames) of each entry of losses/* (index 0: the initial state)"),

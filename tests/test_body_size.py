@@ -12,6 +12,7 @@ from slahmr.evaluation.body_size import (
     height_errors,
     majority_person,
     rest_stature,
+    stature,
     wa_similarity_scale,
 )
 from slahmr.evaluation.metrics import wa_mpjpe
@@ -38,7 +39,8 @@ class _Box(torch.nn.Module):
         self.vertices = vertices
 
     def forward(self, root, pose, trans, shape, keypoints=False, vertices=True):
-        v = torch.stack([torch.zeros(3, dtype=shape.dtype), torch.stack([0.3 * shape[1], 1.0 + shape[0], shape[1]])])
+        top = torch.stack([0.3 * shape[..., 1], 1.0 + shape[..., 0], shape[..., 1]], -1)  # (B,3)
+        v = torch.stack([torch.zeros_like(top), top], -2)  # (B,2,3)
         return SimpleNamespace(vertices=v if self.vertices else None)
 
 
@@ -47,6 +49,14 @@ def test_rest_stature_is_the_rest_mesh_height_for_every_shape():
     np.testing.assert_allclose(rest_stature(_Box(), shapes), [[1.0, 1.5, 0.8]])
     with pytest.raises(InputError, match="no vertices"):
         rest_stature(_Box(vertices=False), [0.0, 0.0])
+
+
+def test_stature_has_gradients():
+    shape = torch.tensor([[0.5, 2.0]], dtype=torch.float64, requires_grad=True)
+    h = stature(_Box(), shape)
+    h.sum().backward()
+    np.testing.assert_allclose(h.detach().numpy(), [1.5])
+    np.testing.assert_allclose(shape.grad.numpy(), [[1.0, 0.0]])
 
 
 def test_rest_stature_of_the_open_body_model():

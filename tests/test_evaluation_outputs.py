@@ -68,7 +68,8 @@ def evaluation():
 
 def synthetic_evaluation():
     gt_joints, R_gt, t_gt, gt_kps = _scene()
-    gt = GroundTruth(gt_joints, np.ones((2, T), bool), gt_kps, R_gt, t_gt, person_ids=("alice", "bob"), up=(0.0, 0.0, 1.0))
+    gt = GroundTruth(gt_joints, np.ones((2, T), bool), gt_kps, R_gt, t_gt, person_ids=("alice", "bob"), up=(0.0, 0.0, 1.0),
+                     stature=np.array([1.62, 1.80]))
     Q, tau = Rotation.from_rotvec([0.3, -0.8, 0.2]).as_matrix(), np.array([2.0, -1.0, 0.5])
     # the prediction's world: first-camera-like frame, metric after α (s = 1)
     order = [1, None, 0]  # track 0 = bob, track 1 = a false positive, track 2 = alice
@@ -93,7 +94,7 @@ def synthetic_evaluation():
         "PHALP+": PhasePrediction(pj + RNG.normal(size=pj.shape) * 0.05, mask),
         "stage 1": PhasePrediction(pj + RNG.normal(size=pj.shape) * 0.01, mask, R_p, t_sfm * 1.0, alpha=1.0),
         "stage 2 (w/o last stage)": PhasePrediction(None, None, failed="diverged", fallbacks=("static_camera",)),
-        "stage 3 (full system)": PhasePrediction(pj, mask, R_p, t_sfm * 2.0, alpha=2.0),
+        "stage 3 (full system)": PhasePrediction(pj, mask, R_p, t_sfm * 2.0, alpha=2.0, stature=np.array([1.75, 1.70, 1.70]), ground="oracle"),
     }
     ev = evaluate_chunk(phases, gt, pkp, dataset="synthetic", seq="walk", chunk="all", fps=FPS, track_ids=["7", "8", "9"])
     return ev, gt
@@ -110,6 +111,10 @@ def test_chunk_rows_and_association(evaluation):
     for k in ("w_mpjpe_mm", "wa_mpjpe_mm", "pa_mpjpe_mm", "accel_mm", "accel_ms2", "ate_m", "rre_deg", "are_deg", "alpha_err_pct"):
         assert full[k] == pytest.approx(0, abs=1e-4), k
     assert full["alpha_true"] == pytest.approx(2.0, rel=1e-6)
+    assert full["wa_scale"] == pytest.approx(1.0, rel=1e-6)  # the prediction is metric
+    # bob (1.80) as 1.75, alice (1.62) as 1.70; the false positive matches no one
+    assert full["height_err_cm"] == pytest.approx(1.5) and full["height_abs_err_cm"] == pytest.approx(6.5)
+    assert full["ground"] == "oracle" and r["stage 1"]["ground"] == "" and math.isnan(r["stage 1"]["height_err_cm"])
     assert full["n_frames"] == 2 * T - 5 and full["n_triplets"] == (T - 2) + (10 - 2) + (T - 15 - 2)
     assert full["gt_frames"] == 2 * T and full["gt_unmatched"] == 5 and full["pred_unmatched"] == T
     assert r["stage 1"]["alpha_err_pct"] == pytest.approx(50.0, rel=1e-6)  # |1/2 - 1|
@@ -155,8 +160,8 @@ def _row(chunk, phase, w, n, **kw):
 
 def test_dataset_table_is_unweighted_over_chunks_and_counts_failures():
     rows = [
-        _row("0-100", "stage 3 (full system)", 100.0, 100),
-        _row("100-300", "stage 3 (full system)", 200.0, 200),
+        _row("0-100", "stage 3 (full system)", 100.0, 100, ground="found"),
+        _row("100-300", "stage 3 (full system)", 200.0, 200, ground="none"),
         _row("0-100", "PHALP+", 400.0, 100, fallbacks="static_camera"),
         _row("100-300", "PHALP+", float("nan"), 0, failed="no tracks"),
     ]
@@ -167,10 +172,12 @@ def test_dataset_table_is_unweighted_over_chunks_and_counts_failures():
     assert full["n_chunks"] == 2 and full["n_eval"] == 2 and full["n_frames"] == 300 and full["gt_unmatched"] == 2
     ph = t[t["phase"] == "PHALP+"].iloc[0]
     assert ph["w_mpjpe_mm"] == pytest.approx(400.0) and ph["n_eval"] == 1 and ph["n_failed"] == 1 and ph["n_fallback"] == 1
+    assert full["n_no_ground"] == 1 and full["ground"] == "found;none" and ph["n_no_ground"] == 0
     md = TB.markdown_table(t, "d", TB.PAPER_EGOBODY_TABLE1)
     assert "| Phase | W-MPJPE | WA-MPJPE | Acc | PA-MPJPE |" in md
     assert "Joints: smpl22-eval14" in md and "unweighted" in md
     assert "| PHALP+ | 400.0 | 200.0 | 1.00 | 10.0 |" in md
+    assert "| no ground |" in md and "WA scale" in md
     assert "387.8" in md and "25.78" in md
     assert "| ratio stage 3 (full system) / PHALP+ | 0.364 | 0.494 | 0.084 | 0.375 | 0.375 | 1.000 |" in md
 

@@ -63,6 +63,7 @@ class GroundTruth:
     cameras: GTCameras | None = None
     intrinsics: np.ndarray | None = None  # (T, 4) or (4,) source pixels
     floor_plane: np.ndarray | None = None  # (4,) a, b, c, d with a x + b y + c z + d = 0, (a, b, c) unit, pointing up
+    statures: np.ndarray | None = None  # (P,) each person's stature, metres (the height errors of the evaluation)
     fps: float | None = None
     world: str = ""  # what the GT world frame is (for the docs/report)
     notes: tuple[str, ...] = field(default_factory=tuple)
@@ -88,6 +89,8 @@ class GroundTruth:
             checks.update({"cameras.R_w2c": (self.cameras.R_w2c, (T, 3, 3)), "cameras.t_w2c": (self.cameras.t_w2c, (T, 3))})
         if self.floor_plane is not None:
             checks["floor_plane"] = (self.floor_plane, (4,))
+        if self.statures is not None:
+            checks["statures"] = (self.statures, (P,))
         if self.person_ids and len(self.person_ids) != P:
             raise InputError(f"ground truth: {len(self.person_ids)} person ids for {P} people")
         for name, (arr, shape) in checks.items():
@@ -189,6 +192,7 @@ GT_KEYS = {
     "keypoints2d": "(P, T, 17, 3) COCO-17, source pixels",
     "boxes": "(P, T, 4) xyxy, source pixels",
     "floor_plane": "(4,) a, b, c, d: a x + b y + c z + d = 0, unit normal pointing up",
+    "statures": "(P,) float: each person's stature, metres",
     "fps": "scalar frame rate",
     "world": "str: what the world frame is",
 }
@@ -218,7 +222,7 @@ def write_gt_npz(path: str | os.PathLike, gt: GroundTruth) -> Path:
     if gt.smpl is not None:
         out.update(root_orient=gt.smpl.root_orient, pose_body=gt.smpl.pose_body, trans=gt.smpl.trans,
                    betas=gt.smpl.betas, genders=np.array(gt.smpl.genders))
-    for k in ("keypoints2d", "boxes", "floor_plane"):
+    for k in ("keypoints2d", "boxes", "floor_plane", "statures"):
         if getattr(gt, k) is not None:
             out[k] = np.asarray(getattr(gt, k), dtype=np.float64)
     if gt.person_ids:
@@ -275,6 +279,7 @@ def read_gt_npz(path: str | os.PathLike, cameras: GTCameras | None = None, intri
             cameras=cameras,
             intrinsics=intrinsics,
             floor_plane=d.get("floor_plane"),
+            statures=d.get("statures"),
             fps=float(d["fps"]) if "fps" in d else None,
             world=str(d["world"]) if "world" in d else "",
         )

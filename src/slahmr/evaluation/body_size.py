@@ -32,21 +32,26 @@ def wa_similarity_scale(pred: np.ndarray, gt: np.ndarray) -> float:
     return float(s)
 
 
+def stature(body, shape: torch.Tensor) -> torch.Tensor:
+    """Stature (m) of the rest mesh of each shape (B,S) -> (B,): the extent of the rest vertices
+    along the model frame's up axis (y). Differentiable; needs a backend with vertices (else
+    :class:`~slahmr.InputError`)."""
+    B = shape.shape[0]
+    z = shape.new_zeros(B, 3)
+    v = body.forward(z, shape.new_zeros(B, 21, 3), z, shape, keypoints=False, vertices=True).vertices
+    if v is None or v.shape[-2] == 0:
+        raise InputError(f"body model {getattr(body, 'name', body)!r} gives no vertices: stature needs the rest mesh")
+    return v[..., 1].amax(-1) - v[..., 1].amin(-1)
+
+
 def rest_stature(body, shape) -> np.ndarray:
-    """Stature (m) of a body model's rest mesh for each shape ``(..., S)`` -> ``(...)``: the extent
-    of the rest vertices along the model frame's up axis (y). Needs a backend with vertices."""
+    """Stature (m) of a body model's rest mesh for each shape ``(..., S)`` -> ``(...)``
+    (:func:`stature`, without gradients)."""
     dtype = next((b.dtype for b in body.buffers() if b.is_floating_point()), torch.float32)
     shape = torch.as_tensor(np.asarray(shape, np.float64)).to(dtype)
     lead = shape.shape[:-1]
-    flat = shape.reshape(-1, shape.shape[-1])
-    out = np.empty(flat.shape[0])
-    z = torch.zeros(3, dtype=dtype)
     with torch.no_grad():
-        for i, s in enumerate(flat):
-            v = body.forward(z, torch.zeros(21, 3, dtype=dtype), z, s, keypoints=False, vertices=True).vertices
-            if v is None or v.shape[-2] == 0:
-                raise InputError(f"body model {getattr(body, 'name', body)!r} gives no vertices: stature needs the rest mesh")
-            out[i] = float(v[:, 1].max() - v[:, 1].min())
+        out = stature(body, shape.reshape(-1, shape.shape[-1])).double().numpy()
     return out.reshape(tuple(lead))
 
 

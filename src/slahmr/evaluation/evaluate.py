@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import InputError, artifacts
 from .association import associate_keypoints
+from .body_size import height_errors
 from .cameras import camera_centres, camera_metrics
 from .joints import PROTOCOLS
 from .metrics import EVAL14_HIPS, apply_sim, flatten_matched, joint_metrics
@@ -61,6 +62,9 @@ class PhasePrediction:
         alpha: the scale included in ``cam_t`` (1 where the phase does not solve it).
         fallbacks: names of fallbacks the phase or its inputs used (counted in the tables).
         failed: why the phase has no result ("" if it has one); its metrics are NaN.
+        stature (B,): each track's fitted stature (m), for the height errors; None: not known.
+        ground: the phase's use of the scene's ground (``found``, ``oracle``, ``none``; "" where it
+            does not apply), a column of the tables.
     """
 
     joints: np.ndarray | None
@@ -70,6 +74,8 @@ class PhasePrediction:
     alpha: float = 1.0
     fallbacks: tuple[str, ...] = ()
     failed: str = ""
+    stature: np.ndarray | None = None
+    ground: str = ""
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,7 @@ class GroundTruth:
         cam_valid (T,): frames with a valid ground-truth camera (default all, when cameras exist).
         person_ids: a name per person (default "0", "1", ...).
         up (3,): the ground-truth world's up direction (for top-down plots).
+        stature (G,): each person's stature (m), for the height errors; None: not known.
     """
 
     joints: np.ndarray
@@ -95,6 +102,7 @@ class GroundTruth:
     cam_valid: np.ndarray | None = None
     person_ids: tuple[str, ...] = ()
     up: tuple[float, float, float] = (0.0, -1.0, 0.0)
+    stature: np.ndarray | None = None
 
 
 def _check(name: str, arr: Any, shape: tuple[int | None, ...], where: str) -> np.ndarray:
@@ -253,8 +261,22 @@ def _stack(arrays: list[np.ndarray], shape: tuple[int, ...], fill) -> np.ndarray
     return np.stack(arrays) if arrays else np.full((0, *shape), fill)
 
 
-def _metric_columns(ph: PhasePrediction, jm, cm, missing: int) -> dict[str, Any]:
-    """The metric columns of a row (NaN / 0 where the joint or camera metrics are missing)."""
+def _height_columns(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray) -> dict[str, float]:
+    """Mean (signed) and mean absolute stature error (cm) over the phase's matched tracks
+    (:func:`~slahmr.evaluation.body_size.height_errors`); NaN without statures on both sides."""
+    nan = float("nan")
+    if ph.stature is None or truth.stature is None or ph.failed:
+        return {"height_err_cm": nan, "height_abs_err_cm": nan}
+    err = height_errors(ph.stature, truth.stature, match)
+    ok = np.isfinite(err)
+    if not ok.any():
+        return {"height_err_cm": nan, "height_abs_err_cm": nan}
+    return {"height_err_cm": 100.0 * float(err[ok].mean()), "height_abs_err_cm": 100.0 * float(np.abs(err[ok]).mean())}
+
+
+def _metric_columns(ph: PhasePrediction, jm, cm, missing: int, heights: Mapping[str, float]) -> dict[str, Any]:
+    """The metric columns of a row (NaN / 0 where the joint or camera metrics are missing);
+    ``heights``: :func:`_height_columns`."""
     nan = float("nan")
     return {
         "w_mpjpe_mm": 1000.0 * jm.w_mpjpe if jm else nan,
@@ -269,6 +291,8 @@ def _metric_columns(ph: PhasePrediction, jm, cm, missing: int) -> dict[str, Any]
         "alpha": float(ph.alpha) if ph.cam_R is not None else nan,
         "alpha_true": cm.alpha_true if cm else nan,
         "alpha_err_pct": 100.0 * cm.alpha_rel_err if cm else nan,
+        "wa_scale": float(jm.wa_transform[0]) if jm and jm.wa_transform is not None else nan,
+        **heights,
         "n_frames": jm.n_frames if jm else 0,
         "n_triplets": jm.n_triplets if jm else 0,
         "pred_missing": missing,
@@ -282,7 +306,7 @@ def _evaluate_phase(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray, 
     res = _PhaseResult({}, np.zeros((B, T), bool), {k: np.full((B, T), np.nan) for k in ("w", "wa", "pa")},
                        np.full((B, T, 3), np.nan), np.full((T, 3), np.nan) if truth.cam_R is not None else None, [])
     if ph.failed:
-        res.columns = _metric_columns(ph, None, None, 0)
+        res.columns = _metric_columns(ph, None, None, 0, _height_columns(ph, truth, match))
         return res
     pj = _check("joints", ph.joints, (B, T, J, 3), where).astype(np.float64)
     pm = _check("track_mask", ph.track_mask, (B, T), where).astype(bool) & np.isfinite(pj).all((-1, -2))
@@ -301,7 +325,7 @@ def _evaluate_phase(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray, 
     if jm.wa_transform is not None:
         res.root[pm] = apply_sim(*jm.wa_transform, _root(pj)[pm])
     cm = _camera_part(ph, truth, jm, res, where)
-    res.columns = _metric_columns(ph, jm, cm, int((gvm & ~pm).sum()))
+    res.columns = _metric_columns(ph, jm, cm, int((gvm & ~pm).sum()), _height_columns(ph, truth, match))
     return res
 
 
@@ -373,7 +397,8 @@ def evaluate_chunk(
     results = [_evaluate_phase(pred_phases[n], truth, assoc.match, fps, params, f"{where} phase {n!r}") for n in phases]
     rows = [
         {"dataset": dataset, "seq": seq, "chunk": chunk, "phase": n, "protocol": protocol, **r.columns, **counts,
-         "fallbacks": ";".join(pred_phases[n].fallbacks), "failed": pred_phases[n].failed, "flags": ";".join(r.flags)}
+         "fallbacks": ";".join(pred_phases[n].fallbacks), "failed": pred_phases[n].failed, "flags": ";".join(r.flags),
+         "ground": pred_phases[n].ground}
         for n, r in zip(phases, results)
     ]  # fmt: skip
     return ChunkEvaluation(

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import InputError, artifacts
+from ..optim.ground import ground_status
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,10 @@ class PhaseData:
         params: ``root_orient (BxTx3)``, ``trans (BxTx3)``, ``pose_body (BxTx21x3)``,
             ``shape (BxS)``; None where the phase has no body parameters.
         fallbacks: fallback flags of the stage, for its own fit (empty for the baselines).
+        stature (B,): each track's fitted stature (m; the baselines have the stage-1 shape's);
+            None for artifacts without it.
+        ground: the stage's use of the scene's ground (:func:`~slahmr.optim.ground.ground_status`;
+            "" for the baselines and where it does not apply).
     """
 
     phase: Phase
@@ -93,6 +98,8 @@ class PhaseData:
     alpha: float
     params: dict[str, np.ndarray] | None
     fallbacks: tuple[str, ...]
+    stature: np.ndarray | None = None
+    ground: str = ""
 
 
 def read_phase(art: artifacts.Artifact, phase: Phase) -> PhaseData:
@@ -119,6 +126,8 @@ def read_phase(art: artifacts.Artifact, phase: Phase) -> PhaseData:
         alpha=alpha,
         params=params,
         fallbacks=tuple(str(f) for f in art.attrs.get("flags", [])) if phase.fitted else (),
+        stature=np.asarray(art["stature"]) if "stature" in art.data else None,
+        ground=ground_status(art.attrs.get("ground")) if phase.fitted else "",
     )
 
 

@@ -45,7 +45,7 @@ def phase_predictions(
         else:  # the camera-frame baseline has no world parameters to regress H36M joints from
             out[phase.name] = PhasePrediction(None, None, failed="h36m14 needs the tracker's camera-frame parameters")
             continue
-        out[phase.name] = PhasePrediction(joints, d.track_mask, d.cam_R, d.cam_t, d.alpha, d.fallbacks)
+        out[phase.name] = PhasePrediction(joints, d.track_mask, d.cam_R, d.cam_t, d.alpha, d.fallbacks, stature=d.stature, ground=d.ground)
     return out, [str(x) for x in s1["track_ids"]], np.asarray(s1["frame_index"])
 
 
@@ -94,7 +94,8 @@ def chunk_ground_truth(
     if g.floor_plane is not None:
         up = tuple(float(x) for x in np.asarray(g.floor_plane)[:3])
     valid = np.asarray(g.valid, bool) & np.isin(src, gt_seq.frame_index)[None]
-    return GroundTruth(joints=joints, valid=valid, keypoints=kp, cam_R=cam_R, cam_t=cam_t, person_ids=tuple(g.person_ids), up=up)
+    return GroundTruth(joints=joints, valid=valid, keypoints=kp, cam_R=cam_R, cam_t=cam_t, person_ids=tuple(g.person_ids), up=up,
+                       stature=None if g.statures is None else np.asarray(g.statures, np.float64))
 
 
 class GenderedSMPL:

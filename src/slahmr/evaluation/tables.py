@@ -39,6 +39,9 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "alpha": ("", "solved scale α (1 where the phase does not solve it)"),
     "alpha_true": ("", "true scale: Sim(3) scale from SfM camera centres to ground-truth centres"),
     "alpha_err_pct": ("%", "|α / α_true - 1|"),
+    "wa_scale": ("", "scale s of the WA-MPJPE similarity gt ≈ s R pred + t (> 1: people too small / near; 1: metrically right)"),
+    "height_err_cm": ("cm", "fitted rest-mesh stature minus the true stature, mean over the matched tracks"),
+    "height_abs_err_cm": ("cm", "the same, absolute"),
     "n_frames": ("", "evaluated (track, frame) pairs"),
     "n_triplets": ("", "consecutive-frame triplets used by accel_ms2"),
     "pred_missing": ("", "matched person-frames where the phase has no prediction"),
@@ -51,8 +54,10 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "fallbacks": ("", "fallbacks used (';'-separated)"),
     "failed": ("", "why the phase failed ('' if it did not)"),
     "flags": ("", "no_frames | few_frames | cam_degenerate (';'-separated)"),
+    "ground": ("", "the phase's use of the scene's ground: found | oracle (benchmarks) | none (its objective uses one, there was none) | '' (does not apply)"),
 }
-METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm", "pa_mpjpe_mm", "accel_ms2", "ate_m", "ate_pct", "rre_deg", "are_deg", "alpha_err_pct")
+METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm", "pa_mpjpe_mm", "accel_ms2", "ate_m", "ate_pct", "rre_deg", "are_deg", "alpha_err_pct",
+           "wa_scale", "height_err_cm", "height_abs_err_cm")
 COUNTS = ("n_frames", "n_triplets", "pred_missing", "gt_frames", "gt_no_box", "gt_unmatched", "matched", "pred_frames", "pred_unmatched")
 
 # The paper's EgoBody numbers (SLAHMR, CVPR 2023, Table 1), mm; only the rows given to us.
@@ -73,6 +78,9 @@ _MD_COLUMNS = {
     "rre_deg": "RRE (°)",
     "are_deg": "ARE (°)",
     "alpha_err_pct": "α err (%)",
+    "wa_scale": "WA scale",
+    "height_err_cm": "height err (cm)",
+    "height_abs_err_cm": "\\|height err\\| (cm)",
 }
 
 
@@ -83,7 +91,7 @@ def rows_frame(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
         return pd.DataFrame(columns=list(COLUMNS))
     for c in COLUMNS:
         if c not in df:
-            df[c] = "" if c in ("fallbacks", "failed", "flags") else math.nan
+            df[c] = "" if c in ("fallbacks", "failed", "flags", "ground") else math.nan
     extra = [c for c in df.columns if c not in COLUMNS]
     return df[list(COLUMNS) + extra]
 
@@ -116,6 +124,9 @@ def aggregate(rows: Iterable[Mapping[str, Any]], phases: Sequence[str] | None = 
             r["n_failed"] = int((g["failed"].fillna("").astype(str) != "").sum())
             r["n_fallback"] = int((g["fallbacks"].fillna("").astype(str) != "").sum())
             r["n_cam_degenerate"] = int(g["flags"].fillna("").astype(str).str.contains("cam_degenerate").sum())
+            status = g["ground"].fillna("").astype(str)
+            r["n_no_ground"] = int((status == "none").sum())
+            r["ground"] = ";".join(sorted(set(status) - {""}))
             for c in COUNTS:
                 r[c] = int(pd.to_numeric(g[c], errors="coerce").fillna(0).sum())
             out.append(r)
@@ -128,7 +139,7 @@ def _fmt(v: Any, digits: int = 1) -> str:
     return f"{v:.{digits}f}"
 
 
-_DIGITS = {"accel_ms2": 2, "ate_m": 3, "rre_deg": 2, "are_deg": 2, "alpha_err_pct": 1, "ate_pct": 1, "accel_mm": 2}
+_DIGITS = {"accel_ms2": 2, "ate_m": 3, "rre_deg": 2, "are_deg": 2, "alpha_err_pct": 1, "ate_pct": 1, "accel_mm": 2, "wa_scale": 3}
 
 
 def markdown_table(table: pd.DataFrame, dataset: str, paper: Mapping[str, Mapping[str, float]] | None = None) -> str:
@@ -152,14 +163,19 @@ def markdown_table(table: pd.DataFrame, dataset: str, paper: Mapping[str, Mappin
         "Acc: SLAHMR's acc_norm in mm/frame² (per frame, L2 over joints of the difference of acceleration magnitudes); "
         "Acc (m/s²): mean per-joint norm of the acceleration difference over consecutive frames. "
         "Camera columns (where ground-truth cameras exist): ATE after Sim(3) alignment of camera centres, "
-        "RRE/ARE mean rotation errors, α err = |α/α_true − 1|."
+        "RRE/ARE mean rotation errors, α err = |α/α_true − 1|. "
+        "WA scale: the scale of the WA-MPJPE similarity (> 1: people too small and near). "
+        "Height err: fitted rest-mesh stature − true stature, mean over tracks (where the ground truth has statures). "
+        "No ground: chunks whose phase would use the scene's ground and had none (ran without it); "
+        "'oracle' marks a benchmark's true floor given in place of the cameras step's."
     )
     lines += [" ".join(caption), ""]
-    heads = ["Phase", *_MD_COLUMNS.values(), "chunks", "failed", "fallbacks", "unmatched GT frames"]
+    heads = ["Phase", *_MD_COLUMNS.values(), "chunks", "failed", "fallbacks", "no ground", "unmatched GT frames"]
     lines += ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for _, r in t.iterrows():
         cells = [str(r["phase"])] + [_fmt(r[c], _DIGITS.get(c, 1)) for c in _MD_COLUMNS]
         cells += [f"{int(r['n_eval'])}/{int(r['n_chunks'])}", str(int(r["n_failed"])), str(int(r["n_fallback"]))]
+        cells.append(str(int(r["n_no_ground"])) + (" (oracle)" if "oracle" in str(r["ground"]) else ""))
         cells.append(f"{int(r['gt_unmatched'])}/{int(r['gt_frames'])}")
         lines.append("| " + " | ".join(cells) + " |")
     if paper:

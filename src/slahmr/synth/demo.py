@@ -367,7 +367,7 @@ def generate(spec: SequenceSpec, out_dir: str | os.PathLike, overwrite: bool = F
         gt = GroundTruth(
             frame_index=np.arange(T), valid=valid, person_ids=tuple(p.name for p in people),
             joints_world=bf.joints * active[..., None, None], keypoints2d=gt_kp, boxes=rend.boxes,
-            floor_plane=np.array([0.0, 0.0, 1.0, 0.0]), fps=spec.fps,
+            floor_plane=np.array([0.0, 0.0, 1.0, 0.0]), statures=np.asarray(truth.heights, float), fps=spec.fps,
             world="synthetic scene: z up, metres, floor z = 0 (slahmr.synth.scene)",
         )
         write_gt_npz(paths.gt, gt)

@@ -1,6 +1,7 @@
 """Accuracy beyond the demo: fresh synthetic sequences through the whole pipeline.
 
-    python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--truth body|skeleton] [--work /tmp/acc1] [--dry-run]
+    python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--truth body|skeleton] [--work /tmp/acc1]
+        [--fit '{"objective": "official"}'] [--ground cameras|oracle [--from-stage 2]] [--dry-run]
 
 Draws ``--sequences`` new synthetic sequences (``slahmr.synth``) from ``--seed``: camera types
 cycled through every built-in trajectory in a seeded order (walk, follow, pan, handheld_pan, orbit,
@@ -20,8 +21,18 @@ same settings as ``config.yaml``) and prints
 * per-sequence W-MPJPE / WA-MPJPE of every phase and the camera / scale errors,
 * the paper's relative gains (EgoBody, Table 1) next to ours,
 * per phase, the scale of the WA-MPJPE similarity (``wa_scale``: > 1 = people too small / near) and
-  the per-person stature error of the fitted bodies (``slahmr.evaluation.body_size``),
+  the per-person stature error of the fitted bodies (table columns, ``slahmr.evaluation.body_size``),
+* for the last phase the lines ``w_mpjpe_mm=``, ``wa_mpjpe_mm=``, ``acc=`` (the table's Acc),
+  ``alpha_err_pct=`` (mean over the chunks with a solved scale), ``alpha_err_pct_worst=``,
+  ``ate_pct=``, ``wa_scale=``,
 * the wall time.
+
+``--fit`` merges settings over ``steps.fit`` (e.g. ``{"objective": "official"}`` for the paper's
+objective); snakemake reruns only the steps whose settings changed. ``--ground oracle`` is a
+**benchmark-only ORACLE**: the true floor mapped into each chunk's SfM world
+(``bench/oracle_ground.py``) is given to the fits in place of the cameras step's ground; snakemake
+runs the steps before stage ``--from-stage``, the stages from it on, the evaluation and the report
+run in this process (``--cores`` chunks at a time), and every table says ``oracle``.
 
 Record the figures in docs/benchmarks.md.
 """
@@ -64,13 +75,15 @@ def draw_specs(n: int, seed: int, frames: int, truth: str = "body") -> list[Sequ
     return specs
 
 
-def write_config(specs: list[SequenceSpec], work: Path, dataset: str) -> Path:
+def write_config(specs: list[SequenceSpec], work: Path, dataset: str, fit: dict | None = None) -> Path:
     cfg = {
         "work_dir": str(work / "work"),
         "results_dir": str(work / "results"),
         "datasets": [{"name": dataset, "type": "synth", "root": str(work / "synth"),
                       "options": {"preset": "none", "specs": [s.to_dict() for s in specs]}}],
     }
+    if fit:
+        cfg["steps"] = {"fit": fit}
     path = work / "config.yaml"
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     return path
@@ -86,57 +99,70 @@ def per_sequence(chunks_csv: Path) -> pd.DataFrame:
     return wide.join(cam).round(2)
 
 
-def true_statures(seq_dir: Path, body) -> dict[str, float]:
-    """Person name -> true stature (m) from a generated sequence's meta.json (skeleton truth: the
-    drawn stature; body truth: the body model's rest mesh of the person's shape)."""
-    from slahmr.evaluation.body_size import rest_stature
+def _fit_chunk(job: tuple) -> str:
+    """Worker of :func:`oracle_fits`: the stages ``stages`` of one chunk with its oracle ground."""
+    from oracle_ground import oracle_ground
 
-    desc = json.loads(json.loads((seq_dir / "meta.json").read_text())["description"])
-    return {p["name"]: float(p["stature_m"]) if "stature_m" in p else float(rest_stature(body, p["shape"])) for p in desc["people"]}
+    from slahmr.optim.fit import load_models, load_motion_models, run_fit
+
+    seq_dir, chunk_dir, synth_dir, stages, fit, seed = job
+    global _MODELS
+    if "_MODELS" not in globals():
+        import torch
+
+        from slahmr.config import step_params
+
+        dtype = getattr(torch, step_params("fit", fit)["dtype"])
+        _MODELS = (*load_models(None, None, dtype), *load_motion_models(None, dtype)[:2])
+    ground = oracle_ground(chunk_dir, synth_dir)
+    f = {k: seq_dir / f"{k}.h5" for k in ("frames", "tracks", "keypoints")}
+    for st in stages:
+        run_fit(st, f["frames"], f["tracks"], f["keypoints"], chunk_dir / "cameras.h5", chunk_dir / f"stage{st}.h5",
+                init=chunk_dir / f"stage{st - 1}.h5" if st > 1 else None, params=fit, seed=seed,
+                models=_MODELS[:2] if st < 3 else _MODELS, ground=ground)
+    return f"{chunk_dir}: ORACLE ground {'none' if ground is None else f'n={tuple(round(x, 4) for x in ground.normal)} d={ground.offset:.4f}'}"
 
 
-def body_size(work: Path, dataset_spec: dict) -> pd.DataFrame:
-    """Per chunk and phase: the WA-MPJPE similarity's scale and the fitted bodies' stature errors,
-    computed from the stage and evaluate artifacts (``slahmr.evaluation.body_size``)."""
-    from slahmr import artifacts
-    from slahmr.body import load_body_model
-    from slahmr.config import section_params
-    from slahmr.datasets import get_adapter
-    from slahmr.evaluation.body_size import (
-        height_errors,
-        rest_stature,
-        wa_similarity_scale,
-    )
+def oracle_fits(work: Path, cfg_path: Path, from_stage: int, cores: int, last_stage: int = 3) -> None:
+    """Stages ``from_stage``..``last_stage`` of every chunk with the ORACLE ground (in this process,
+    ``cores`` chunks at a time; later stages' artifacts are removed), then the evaluation and the
+    report (``results/<dataset>/metrics.md``)."""
+    from multiprocessing import get_context
+
     from slahmr.evaluation.evaluate import ChunkEvaluation
-    from slahmr.evaluation.metrics import flatten_matched
-    from slahmr.evaluation.run import PHASES, chunk_ground_truth, phase_predictions
+    from slahmr.evaluation.report import write_report
+    from slahmr.evaluation.run import evaluate_files
 
-    body = load_body_model(section_params("body", {}))
-    adapter = get_adapter(dataset_spec)
-    base = work / "work" / dataset_spec["name"]
-    rows = []
-    for ev_path in sorted(base.glob("*/*/evaluate.h5")):
-        d, seq = ev_path.parent, ev_path.parent.parent.name
-        ev = ChunkEvaluation.load(ev_path)
-        stages = {k: artifacts.read(d / f"{k}.h5", k) for k in ("stage1", "stage2", "stage3") if (d / f"{k}.h5").is_file()}
-        if "stage1" not in stages:
-            continue
-        phases, _, fi = phase_predictions(stages, ev.protocol)
-        gt = chunk_ground_truth(adapter.ground_truth(adapter.sequence(seq)), artifacts.read(base / seq / "frames.h5", "frames"), fi, ev.protocol)
-        truth = true_statures(Path(dataset_spec["root"]) / seq, body)
-        true_h = np.array([truth[p] for p in ev.person_ids])
-        for i, name in enumerate(ev.phases):
-            pp = phases.get(name)
-            if pp is None or pp.joints is None or PHASES[name][0] not in stages:
-                continue
-            flat = flatten_matched(pp.joints, gt.joints, ev.match, np.isfinite(ev.error_wa[i]))
-            pred_h = rest_stature(body, np.asarray(stages[PHASES[name][0]]["shape"]))
-            err = height_errors(pred_h, true_h, ev.match)
-            rows.append({"seq": seq, "chunk": d.name, "phase": name, "wa_scale": wa_similarity_scale(flat.pred, flat.gt),
-                         "height_err_cm": 100 * np.nanmean(err) if np.isfinite(err).any() else np.nan,
-                         "height_abs_err_cm": 100 * np.nanmean(np.abs(err)) if np.isfinite(err).any() else np.nan,
-                         "true_height_m": float(true_h.mean()) if len(true_h) else np.nan})
-    return pd.DataFrame(rows)
+    cfg = yaml.safe_load(cfg_path.read_text())
+    ds = cfg["datasets"][0]
+    fit = cfg.get("steps", {}).get("fit", {})
+    base = work / "work" / ds["name"]
+    chunks = sorted(p.parent for p in base.glob("*/*/cameras.h5"))
+    for c in chunks:
+        for k in range(from_stage, 4):
+            (c / f"stage{k}.h5").unlink(missing_ok=True)
+    jobs = [(c.parent, c, Path(ds["root"]) / c.parent.name, list(range(from_stage, last_stage + 1)), fit, int(cfg.get("seed", 0))) for c in chunks]
+    with get_context("spawn").Pool(max(1, cores)) as pool:
+        for msg in pool.imap_unordered(_fit_chunk, jobs):
+            print(msg, flush=True)
+    evs = []
+    for c in chunks:
+        stages = {f"stage{k}": c / f"stage{k}.h5" for k in (1, 2, 3) if (c / f"stage{k}.h5").is_file()}
+        evaluate_files(dataset_spec=ds, seq=c.parent.name, chunk=c.name, frames=c.parent / "frames.h5",
+                       keypoints=c.parent / "keypoints.h5", stages=stages, out=c / "evaluate.h5")
+        evs.append(ChunkEvaluation.load(c / "evaluate.h5"))
+    write_report(evs, work / "results", plots=False)
+
+
+def last_phase_lines(table: pd.DataFrame, chunks: pd.DataFrame) -> list[str]:
+    """The summary lines of the last phase (module docstring)."""
+    last = table.index[-1]
+    r = table.loc[last]
+    err = pd.to_numeric(chunks[chunks["phase"] == last]["alpha_err_pct"], errors="coerce").dropna()
+    worst = float(err.max()) if len(err) else float("nan")
+    return [f"w_mpjpe_mm={r['w_mpjpe_mm']:.1f}", f"wa_mpjpe_mm={r['wa_mpjpe_mm']:.1f}", f"acc={r['accel_mm']:.2f}",
+            f"alpha_err_pct={r['alpha_err_pct']:.1f}", f"alpha_err_pct_worst={worst:.1f}", f"ate_pct={r['ate_pct']:.2f}",
+            f"wa_scale={r.get('wa_scale', float('nan')):.3f}"]
 
 
 def main() -> int:
@@ -148,6 +174,11 @@ def main() -> int:
     ap.add_argument("--cores", type=int, default=2)
     ap.add_argument("--truth", choices=("body", "skeleton"), default="body",
                     help="ground truth of the sequences (docs/synth.md): body (today's) or skeleton (independent)")
+    ap.add_argument("--fit", default=None, help="JSON merged over steps.fit (e.g. '{\"objective\": \"official\"}')")
+    ap.add_argument("--ground", choices=("cameras", "oracle"), default="cameras",
+                    help="cameras: the cameras step's ground (the pipeline); oracle: the true floor (benchmark only)")
+    ap.add_argument("--from-stage", type=int, choices=(1, 2, 3), default=2, help="--ground oracle: the first stage run with it")
+    ap.add_argument("--last-stage", type=int, choices=(1, 2, 3), default=3, help="--ground oracle: the last stage run (tuning stage 2)")
     ap.add_argument("--dry-run", action="store_true", help="print the sequences and the plan only")
     args = ap.parse_args()
 
@@ -157,11 +188,16 @@ def main() -> int:
     specs = draw_specs(args.sequences, args.seed, args.frames, args.truth)
     for s in specs:
         print(f"seq={s.name} camera={s.camera} people={s.people} layout={s.layout} frames={s.frames} seed={s.seed} truth={s.truth}")
-    cfg = write_config(specs, work, dataset)
+    cfg = write_config(specs, work, dataset, json.loads(args.fit) if args.fit else None)
     cmd = [sys.executable, "-m", "snakemake", "--cores", str(args.cores), "--keep-going", "--rerun-incomplete",
            "--configfile", str(cfg)] + (["-n"] if args.dry_run else [])
+    if args.ground == "oracle":
+        cmd += ["--until", f"stage{args.from_stage - 1}"] if args.from_stage > 1 else ["--until", "cameras", "keypoints"]
+        print("ground=ORACLE (the true floor in SfM units, benchmark only; not the cameras step's ground)")
     t0 = time.perf_counter()
     rc = subprocess.run(cmd, cwd=REPO).returncode
+    if args.ground == "oracle" and not args.dry_run:
+        oracle_fits(work, cfg, args.from_stage, args.cores, args.last_stage)
     wall = time.perf_counter() - t0
     if args.dry_run:
         return rc
@@ -179,16 +215,11 @@ def main() -> int:
         paper = [b / a for a, b in zip(*PAPER.values())]
         print(f"\nratio {last} / {first} (W-MPJPE, WA-MPJPE, Acc): ours "
               + " / ".join(f"{r:.2f}" for r in ours) + "; paper (EgoBody) " + " / ".join(f"{r:.2f}" for r in paper))
-    sizes = body_size(work, yaml.safe_load(cfg.read_text())["datasets"][0])
-    if len(sizes):
-        cols = ["wa_scale", "height_err_cm", "height_abs_err_cm"]
-        order = list(dict.fromkeys(sizes["phase"]))
-        by_phase = sizes.groupby("phase", sort=False)[cols].mean().reindex(order)
         print("\nbody size per phase (means over chunks; wa_scale > 1: people too small / near; "
-              "height error = fitted rest-mesh stature - true stature):\n" + by_phase.round(3).to_string())
-        print(sizes.pivot_table(index="seq", columns="phase", values="wa_scale", sort=False).round(3).to_string())
-        lastp = by_phase.iloc[-1]
-        print(f"wa_scale={lastp['wa_scale']:.3f} height_err_cm={lastp['height_err_cm']:.1f} height_abs_err_cm={lastp['height_abs_err_cm']:.1f}")
+              "height error = fitted rest-mesh stature - true stature):")
+        print(table[[c for c in ("wa_scale", "height_err_cm", "height_abs_err_cm") if c in table]].round(3).to_string())
+        print(pd.read_csv(chunks).pivot_table(index="seq", columns="phase", values="wa_scale", sort=False).round(3).to_string())
+        print("\n".join(last_phase_lines(table, pd.read_csv(chunks))) + ("\nground=ORACLE" if args.ground == "oracle" else ""))
     print(f"wall_s={wall:.0f} snakemake_exit={rc} sequences={len(specs)} work={work}")
     return rc
 

@@ -100,7 +100,7 @@ def main() -> None:
         for k, v in last.items():
             out[f"stage1_{k}"] = v
     if 2 in stages:
-        state = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"])
+        state = fit_stage2(chunk, body, prior, state, p["stage2"], p["lbfgs"], p["sigma_px"], objective=p["objective"])
         out["stage2_seconds"] = state.run.wall_time_s
         out["stage2_evaluations"] = state.run.evaluations
         total += state.run.wall_time_s
@@ -176,7 +176,7 @@ def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float
         joints, keypoints = body.joints_keypoints(root, pose, trans, shape[:, None])
 
     def total():  # the stage's own objective, as run_lbfgs weights it
-        return weighted_total(stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma), w)
+        return weighted_total(stage2_terms(chunk, body, prior, root, trans, z, shape, log_alpha, sigma, objective=p["objective"]), w)
 
     def fwd_bwd():
         for x in (root, trans, z, shape, log_alpha):
@@ -190,6 +190,7 @@ def breakdown(chunk, body, prior, state, p, evaluations: int) -> dict[str, float
             "body_vertices": _best(lambda: body(root, pose, trans, shape[:, None], keypoints=True, vertices=True)),
             "joints2d": _best(lambda: losses.reprojection(keypoints, chunk.keypoints, chunk.cam_R, chunk.cam_t, chunk.intrins, log_alpha.exp(), sigma, mask)),
             "joints3d_smooth": _best(lambda: losses.joint_smoothness(joints, mask)),
+            "joints3d_accel": _best(lambda: losses.joint_acceleration(joints, mask)),
             "pose_prior": _best(lambda: losses.masked_sum(prior.energy(z), mask)),
             "shape_prior": _best(lambda: losses.shape_prior(body.shape_prior(shape), T)),
             "total_fwd": _best(total),

@@ -36,13 +36,12 @@ from slahmr.body.skeleton import EVAL14_FROM_SMPL22
 from slahmr.config import step_params
 from slahmr.evaluation.metrics import flatten_matched, wa_mpjpe
 from slahmr.optim.fit import load_models, load_motion_models
-from slahmr.optim.floor import initial_floors
 from slahmr.optim.io import state_from_artifact
 from slahmr.optim.lbfgs import run_lbfgs, weighted_total
 from slahmr.optim.motion import MotionScene, weighted
 from slahmr.optim.scene import load_chunk
-from slahmr.optim.stage3 import result_from_prediction, stage3_config
-from slahmr.optim.stages import world_joints
+from slahmr.optim.stage3 import result_from_prediction, stage3_config, stage3_floors
+from slahmr.optim.stages import StageGround, world_joints
 
 
 def main() -> None:
@@ -55,6 +54,9 @@ def main() -> None:
     ap.add_argument("--priors", default="{}", help='the priors section as JSON, e.g. \'{"motion": "my/motion_prior.pt", "init_gmm": "my/init_state_gmm.npz"}\'')
     ap.add_argument("--nll", choices=("full", "quadratic"), default="full",
                     help="quadratic: a diagnostic objective without the NLL's log-variance part (not a pipeline option)")
+    ap.add_argument("--oracle-ground", type=Path, default=None,
+                    help="the synthetic sequence's folder (gt.npz, cameras_gt.npz): its true floor in SfM units is the ground "
+                         "(ORACLE, bench/oracle_ground.py), the floor alpha x it (default objective)")
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -72,7 +74,13 @@ def main() -> None:
     motion, init_gmm, desc = load_motion_models(priors, torch.float32)
     chunk = load_chunk(d / "frames.h5", d / "tracks.h5", d / "keypoints.h5", shot / "cameras.h5", p["min_track_frames"], p["max_tracks"], dtype=torch.float32)
     s2 = state_from_artifact(artifacts.read(shot / "stage2.h5", "stage2"), torch.float32)
-    floors, floor_index = initial_floors(chunk, world_joints(body, s2), s2.root_orient, cfg["floor"])
+    ground = StageGround()
+    if a.oracle_ground is not None:
+        from oracle_ground import oracle_ground
+
+        ground = StageGround(oracle_ground(shot, a.oracle_ground), "no oracle ground (static camera)", p["ground"])
+        print(f"ground=ORACLE {ground.ground}")
+    floors, floor_index, on_ground = stage3_floors(chunk, world_joints(body, s2), s2, cfg["floor"], ground)
     gt = np.load(a.gt) if a.gt is not None else None
     match = artifacts.read(shot / "evaluate.h5", "evaluate")["match"] if gt is not None else None
     print(f"sequence={d} tracks={chunk.B} frames={chunk.T} stage2_alpha={float(s2.log_alpha.exp()):.4f} motion_prior={desc!r} nll={a.nll}")
@@ -84,6 +92,8 @@ def main() -> None:
         chunk, body, prior, motion, init_gmm, floor_index, objective=p["objective"], fps=cfg["fps"], sigma=p["sigma_px"],
         contact_threshold=cfg["contact_height_threshold"],
     )
+    if ground.ground is not None:
+        scene.states.set_ground(*ground.tensors(torch.float32), on_ground)
     for alpha, free in runs:
         # init_vars also resets the anchored scale's reference to stage 2's alpha, so the scene serves every run
         v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)

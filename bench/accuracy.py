@@ -44,6 +44,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +98,30 @@ def per_sequence(chunks_csv: Path) -> pd.DataFrame:
     last = df[df["phase"] == df["phase"].iloc[-1]].set_index("seq")  # the last phase's camera / scale errors
     cam = last[[c for c in ("ate_pct", "rre_deg", "alpha", "alpha_true", "alpha_err_pct") if c in last]]
     return wide.join(cam).round(2)
+
+
+def add_statures(synth_root: Path) -> list[str]:
+    """Work folders generated before ``gt.npz`` carried ``statures``: add them from each
+    sequence's ``meta.json`` (the drawn statures; body truth: the rest mesh of each person's
+    shape), so the evaluation reports height errors. Returns the sequences changed."""
+    from slahmr.datasets.ground_truth import read_gt_npz, write_gt_npz
+    from slahmr.evaluation.body_size import rest_stature
+
+    changed, body = [], None
+    for gt_path in sorted(synth_root.glob("*/gt.npz")):
+        gt = read_gt_npz(gt_path)
+        if gt.statures is not None:
+            continue
+        people = {p["name"]: p for p in json.loads(json.loads((gt_path.parent / "meta.json").read_text())["description"])["people"]}
+        if any("stature_m" not in p for p in people.values()) and body is None:
+            from slahmr.body import load_body_model
+            from slahmr.config import section_params
+
+            body = load_body_model(section_params("body", {}))
+        h = [float(p["stature_m"]) if "stature_m" in p else float(rest_stature(body, p["shape"])) for p in (people[i] for i in gt.person_ids)]
+        write_gt_npz(gt_path, replace(gt, statures=np.array(h)))
+        changed.append(gt_path.parent.name)
+    return changed
 
 
 def _fit_chunk(job: tuple) -> str:
@@ -195,6 +220,10 @@ def main() -> int:
         cmd += ["--until", f"stage{args.from_stage - 1}"] if args.from_stage > 1 else ["--until", "cameras", "keypoints"]
         print("ground=ORACLE (the true floor in SfM units, benchmark only; not the cameras step's ground)")
     t0 = time.perf_counter()
+    if (work / "synth").is_dir() and not args.dry_run:
+        fixed = add_statures(work / "synth")
+        if fixed:
+            print(f"gt.npz statures added from meta.json: {' '.join(fixed)}")
     rc = subprocess.run(cmd, cwd=REPO).returncode
     if args.ground == "oracle" and not args.dry_run:
         oracle_fits(work, cfg, args.from_stage, args.cores, args.last_stage)

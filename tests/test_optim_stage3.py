@@ -455,3 +455,22 @@ def test_an_unknown_objective_is_refused(start):
     scene, _, _ = _scene(start, mask_second=False)
     with pytest.raises(ValueError, match="objective must be one of"):
         MotionScene(scene.chunk, scene.body, scene.pose_prior, scene.motion, scene.init_gmm, scene.states.floor_index, objective="segmented")
+
+
+def test_the_floor_is_alpha_times_the_ground(start):
+    """Default objective with a ground: the people's floor is alpha x the SfM ground at every
+    evaluation (not a variable), saved as such; the official objective ignores the ground."""
+    from slahmr.optim.ground import Ground
+    from slahmr.optim.stages import StageGround, world_joints
+
+    chunk, _truth, body, prior, s2, p = start
+    feet = world_joints(body, s2)[..., [10, 11], 1]  # y down: the lowest foot has the largest y
+    ground = StageGround(Ground((0.0, -1.0, 0.0), -float(feet.max()) / s2.alpha), "", p["ground"])
+    cfg = _cfg(p, fallback={"data_ratio": 1e6, "slack_px": 1e3, "loss": False})
+    r = fit_stage3(chunk, body, prior, tiny_motion(), tiny_init_gmm(), s2, cfg, p["lbfgs"], p["sigma_px"], objective="default", ground=ground)
+    assert r.floor_ground.tolist() == [True] and r.state.run.ground["used"]
+    n, d = floor_from_vector(r.floors[0])
+    torch.testing.assert_close(n, torch.tensor([0.0, -1.0, 0.0], dtype=n.dtype))
+    assert float(d) == pytest.approx(r.state.alpha * ground.ground.offset, rel=1e-6)
+    off = fit_stage3(chunk, body, prior, tiny_motion(), tiny_init_gmm(), s2, cfg, p["lbfgs"], p["sigma_px"], objective="official", ground=ground)
+    assert off.floor_ground.tolist() == [False] and not off.state.run.ground["used"]

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from slahmr.cameras.ground import (
@@ -11,10 +12,10 @@ from slahmr.cameras.ground import (
     fit_plane,
     people_up,
     read_ground,
-    scale_from_contacts,
 )
 from slahmr.config import step_params
 from slahmr.geometry import camera_centers
+from slahmr.optim.ground import alpha_per_frame, ground_from_cameras
 
 P = step_params("cameras")["ground"]
 # the SfM world of the tests: an arbitrary rotation and scale of a metric z-up world
@@ -181,10 +182,14 @@ def test_closed_form_scale_from_feet_on_the_ground():
     rng = np.random.default_rng(8)
     R, t = cameras()
     X = to_sfm(np.concatenate([floor(rng, 1500), walls(rng, 600)]))
-    g = read_ground(_Art(chunk_ground(X, np.full(len(X), 4), np.full(len(X), 0.3), np.full(len(X), 4.0), R, t, P)))
-    assert g is not None
+    attr = chunk_ground(X, np.full(len(X), 4), np.full(len(X), 0.3), np.full(len(X), 4.0), R, t, P)
+    assert read_ground(_Art(attr)) is not None
     feet_world = np.c_[rng.uniform(-2, 2, (len(R), 2)) + [0, 1.5], np.abs(rng.normal(0, 0.01, len(R)))]  # metric, on the floor
     x_cam = np.einsum("tij,tj->ti", R, to_sfm(feet_world) * ALPHA) + ALPHA * t  # x_c = R X_m + α t
-    alpha = scale_from_contacts(g, R, t, x_cam)
+    plane, why = ground_from_cameras(_Art(attr))
+    assert why == ""
+    n, d = plane.tensors(torch.float64)
+    rel = torch.as_tensor(np.einsum("tji,tj->ti", R, x_cam))[None]  # Rᵀ x_c
+    alpha = alpha_per_frame(rel, torch.as_tensor(camera_centers(R, t)), n, d, sole=0.0).numpy()
     assert np.median(alpha) == pytest.approx(ALPHA, rel=0.01)
     assert read_ground(_Art({"status": "none", "reason": "x"})) is None

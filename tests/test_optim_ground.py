@@ -10,7 +10,7 @@ import torch
 from optim_problem import cameras, make_problem
 from slahmr.geometry import camera_centers
 from slahmr.optim import losses
-from slahmr.optim.floor import floor_from_vector, ground_floors
+from slahmr.optim.floor import ground_floors
 from slahmr.optim.ground import (
     SOLE_M,
     Ground,

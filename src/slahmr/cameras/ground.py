@@ -19,7 +19,8 @@ constraints that separate it from the rest of a scene:
 
 The metric world of the fits is α × the SfM world, so the metric floor is ``n · X = α d``; a
 point on the floor at metric camera-frame position ``x_c`` in a camera ``(R, t)`` (``x_c = R X
-+ α t``) gives ``α = n · (Rᵀ x_c) / (d − n · c)`` with ``c = −Rᵀ t`` (:func:`scale_from_contacts`).
++ α t``) gives ``α = n · (Rᵀ x_c) / (d − n · c)`` with ``c = −Rᵀ t`` (the fits' closed form:
+:func:`slahmr.optim.ground.alpha_per_frame`).
 
 Everything here is pure numpy; :func:`read_ground` is the reader for the fits.
 """
@@ -325,27 +326,6 @@ def chunk_ground(
 # ------------------------------------------------------------------------------ scale from feet
 
 
-def scale_from_contacts(ground: Ground, R_w2c: np.ndarray, t_w2c: np.ndarray, x_cam: np.ndarray) -> np.ndarray:
-    """The scale α that puts metric camera-frame points on the metric floor ``n · X = α d``.
-
-    With ``x_c = R X + α t`` (X metric world = α × SfM world) a point on the floor satisfies
-    ``n · (Rᵀ x_c) = α (d − n · c)``, ``c = −Rᵀ t`` (SfM units), hence
-    ``α = n · (Rᵀ x_c) / (d − n · c)``: the point's drop below the camera (metres) over the
-    camera's height over the ground (SfM units).
-
-    Args:
-        R_w2c (...,3,3), t_w2c (...,3): the cameras (SfM units) of the contacts.
-        x_cam (...,3): contact points (e.g. stance feet) in the camera frame, metres.
-    Returns:
-        α (...) per contact (NaN where the camera is on the plane).
-    """
-    R, t, x = (np.asarray(a, float) for a in (R_w2c, t_w2c, x_cam))
-    drop = np.einsum("...ji,...j->...i", R, x) @ ground.normal  # n · (Rᵀ x_c): negative below the camera, metres
-    below = ground.offset - camera_centers(R, t) @ ground.normal  # d − n · c: minus the camera height, SfM units
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(np.abs(below) > 1e-12, drop / below, np.nan)
-
-
 # ------------------------------------------------------------------------------------ storage
 
 
@@ -369,21 +349,23 @@ def no_ground(reason: str) -> dict:
 def read_ground(cameras) -> Ground | None:
     """The ground of a cameras artifact (:func:`slahmr.artifacts.read` of ``cameras.h5``), or None
     when the step found none (``cameras.attrs['ground']['reason']`` says why) or the file has no
-    ground (written by another tool)."""
+    ground (written by another tool). ``normal`` and ``offset`` are the plane; the support
+    statistics are optional (another writer may know a floor without them: NaN / 0 / unknown)."""
     a = cameras.attrs.get("ground")
     if a is None or a.get("status") != "found":
         return None
+    nan = float("nan")
     return Ground(
         normal=np.asarray(a["normal"], float),
         offset=float(a["offset"]),
-        inliers=int(a["inliers"]),
-        inlier_fraction=float(a["inlier_fraction"]),
-        rms=float(a["rms"]),
-        rms_rel=float(a["rms_rel"]),
-        contrast=float(a["contrast"]),
-        threshold=float(a["threshold"]),
-        camera_height=tuple(float(v) for v in a["camera_height"]),
-        up=np.asarray(a["up"], float),
-        up_source=str(a["up_source"]),
-        up_angle_deg=float(a["up_angle_deg"]),
+        inliers=int(a.get("inliers", 0)),
+        inlier_fraction=float(a.get("inlier_fraction", nan)),
+        rms=float(a.get("rms", nan)),
+        rms_rel=float(a.get("rms_rel", nan)),
+        contrast=float(a.get("contrast", nan)),
+        threshold=float(a.get("threshold", nan)),
+        camera_height=tuple(float(v) for v in a.get("camera_height", (nan, nan, nan))),
+        up=np.asarray(a.get("up", a["normal"]), float),
+        up_source=str(a.get("up_source", "unknown")),
+        up_angle_deg=float(a.get("up_angle_deg", nan)),
     )

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..cameras.ground import read_ground
 from ..geometry import camera_centers
 from .floor import FEET
 from .losses import gmof, masked_sum
@@ -71,13 +72,15 @@ class Ground:
 def ground_from_cameras(cameras) -> tuple[Ground | None, str]:
     """The ground of a cameras artifact (``artifacts.read(..., "cameras")``) and, without one, why.
 
-    Reads the cameras step's ``ground`` attribute (``status: found``, ``normal``, ``offset``)."""
+    The cameras step's fit (:func:`slahmr.cameras.ground.read_ground`, the one reader of the
+    ``ground`` attribute), reduced to the plane the fits use."""
     a = cameras.attrs.get("ground")
     if not a:
         return None, "the cameras artifact has no ground plane"
-    if a.get("status") != "found":
+    g = read_ground(cameras)
+    if g is None:
         return None, f"no ground in the cameras artifact: {a.get('reason') or a.get('status')}"
-    return Ground(tuple(float(x) for x in a["normal"]), float(a["offset"]), "found"), ""
+    return Ground(tuple(float(x) for x in g.normal), float(g.offset), "found"), ""
 
 
 # ---------------------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from ..geometry import camera_centers, rotvec_to_rotmat
 from . import losses
 from .ground import Ground, GroundAlpha, foot_heights, ground_alpha, ground_contact, ground_summary, rescale_world
 from .lbfgs import RunLog, run_lbfgs
-from .scene import Chunk, tracker_params, world_init
+from .scene import Chunk, hold_outside, tracker_params, world_init
 
 log = logging.getLogger(__name__)
 

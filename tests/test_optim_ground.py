@@ -197,12 +197,18 @@ def test_stage2_ground_term_follows_alpha():
 
 
 def test_official_stage2_reproduces_main():
-    """stage3_models.stage2_start's stage 2 (official objective, float64) gives main's numbers at
-    6539a70 (before the default objective changed stage 2)."""
+    """stage3_models.stage2_start's stage 2 (official objective, float64, one torch thread: two
+    threads sum in another order and 8 L-BFGS steps amplify it) gives the numbers of the code
+    before the default objective changed stage 2 (h19-transfer fc66bf8)."""
     from stage3_models import stage2_start
 
-    _chunk, _truth, _body, _prior, s2, _p = stage2_start()
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        _chunk, _truth, _body, _prior, s2, _p = stage2_start()
+    finally:
+        torch.set_num_threads(n)
     got = (s2.run.history["total"][-1], s2.alpha, float(s2.trans.sum()), float(s2.shape.sum()), float(s2.pose_z.abs().sum()))
-    want = (0.7362058578777784, 0.9134590355608694, 266.2689465702531, 0.049502524803880836, 602.8257772321901)
+    want = (0.7363650255760259, 0.912463368481441, 266.24572855140946, 0.048319548526731385, 602.8248026785086)
     assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
-    assert s2.run.evaluations == 172
+    assert s2.run.evaluations == 171

@@ -41,7 +41,9 @@ onerror:
 LOGS = f"{WORK}/logs"
 BENCH = f"{WORK}/benchmarks"
 ENV = "../../envs/slahmr.yaml"
-os.environ["SLAHMR_ROOT"] = workflow.basedir  # what envs/slahmr.yaml installs (its copy lives in .snakemake/conda/)
+# what envs/slahmr.yaml installs (its copy lives in .snakemake/conda/); set here, not read, so
+# no envvars: directive (the linter takes os.environ[...] for a read)
+os.environ.update(SLAHMR_ROOT=workflow.basedir)
 
 
 def synth_rule_name(dataset):

@@ -1,6 +1,6 @@
 """Accuracy beyond the demo: fresh synthetic sequences through the whole pipeline.
 
-    python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--truth body|skeleton] [--work /tmp/acc1]
+    python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--truth skeleton|body] [--work /tmp/acc1]
         [--fit '{"objective": "official"}'] [--ground cameras|oracle [--from-stage 2]] [--dry-run]
 
 Draws ``--sequences`` new synthetic sequences (``slahmr.synth``) from ``--seed``: camera types
@@ -8,8 +8,8 @@ cycled through every built-in trajectory in a seeded order (walk, follow, pan, h
 near_static, static), 1-4 people, clips, layout and sequence seeds drawn. The sequence seeds are
 ``100000 + 1000 * seed + i``, disjoint from the demo's (1, 2, 3). Nothing here is tuned: the
 generator runs with its defaults (noise 1, the shipped clips). ``--truth`` picks the ground truth
-(docs/synth.md): ``body`` (default, today's: people of the fits' body model) or ``skeleton`` (the
-independent one: motion-capture skeletons, drawn statures, landmarks and tracker from the skeleton).
+(docs/synth.md): ``skeleton`` (default: the independent one, motion-capture skeletons, drawn statures,
+landmarks and tracker from the skeleton) or ``body`` (people of the fits' body model, as before issue 19).
 
 It then writes a configuration with one ``synth`` dataset ``accuracy<seed>`` (work and results
 under ``--work``), runs ``snakemake --cores N --keep-going`` on it with the default steps (the
@@ -197,8 +197,8 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--work", default=None, help="folder for everything (default /tmp/slahmr-accuracy-<seed>)")
     ap.add_argument("--cores", type=int, default=2)
-    ap.add_argument("--truth", choices=("body", "skeleton"), default="body",
-                    help="ground truth of the sequences (docs/synth.md): body (today's) or skeleton (independent)")
+    ap.add_argument("--truth", choices=("body", "skeleton"), default="skeleton",
+                    help="ground truth of the sequences (docs/synth.md): skeleton (default: independent of the fits' body model) or body (the fits' own model, the figures before issue 19)")
     ap.add_argument("--fit", default=None, help="JSON merged over steps.fit (e.g. '{\"objective\": \"official\"}')")
     ap.add_argument("--ground", choices=("cameras", "oracle"), default="cameras",
                     help="cameras: the cameras step's ground (the pipeline); oracle: the true floor (benchmark only)")

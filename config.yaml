@@ -10,3 +10,13 @@ datasets:
     type: synth
     root: work/synth/demo
     options: {preset: demo}
+  # The same three sequences with the tracks from the open CPU front end instead of the simulated
+  # tracker output (docs/frontend.md): detect -> cameras -> associate -> the fits, plus
+  # results/demo_frontend/tracking.md. It doubles the demo's time, so the default run skips it:
+  # `snakemake --cores 2 --config skip_datasets=[]` runs both.
+  - name: demo_frontend
+    type: synth
+    root: work/synth/demo
+    options: {preset: demo}
+    steps: {tracks: {source: detect}}
+skip_datasets: [demo_frontend]

@@ -27,7 +27,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FILE_NAME = "failures.csv"
 COLUMNS = ("sequence", "chunk", "step", "error", "log")
-SEQUENCE_STEPS = ("synth", "frames", "tracks", "keypoints")
+SEQUENCE_STEPS = ("synth", "frames", "detect", "tracks", "keypoints", "associate")  # detect, associate: the open front end
 CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate", "export")
 
 
@@ -60,11 +60,12 @@ def collect(plan: Plan, dataset: str) -> list[Failure]:
         seq = s.name
         outputs = {"synth": plan.generated_outputs(dataset, seq).get("gt")} if dataset in plan.generated_datasets() else {}
         outputs.update({k: plan.artifact(k, dataset, seq) for k in ("frames", "tracks", "keypoints")})
+        outputs.update(detect=plan.artifact("detections", dataset, seq), associate=plan.artifact("tracks", dataset, seq))
         failed = _first_failure(logs / seq, {k: outputs.get(k) for k in SEQUENCE_STEPS}, seq, "")
         if failed is not None:
             out.append(failed)
             continue
-        if plan.tracks_source(dataset, seq) is None:
+        if plan.tracks_origin(dataset, seq) is None:
             continue
         for chunk in plan.chunks(dataset, seq):
             outputs = {k: plan.artifact(k, dataset, seq, chunk) for k in CHUNK_STEPS[:-1]}

@@ -8,6 +8,7 @@ Artifact layout under ``work_dir``::
 
     {work}/{dataset}/{seq}/frames.h5           + frames/   (per sequence)
     {work}/{dataset}/{seq}/tracks.h5, keypoints.h5          (per sequence)
+    {work}/{dataset}/{seq}/detections.h5                    (per sequence, the open front end)
     {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
     {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
 """
@@ -25,7 +26,7 @@ from ._util import canonical_json
 from .config import dataset_step_params, step_params, validate_config
 from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
 
-PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
+PER_SEQUENCE_STEPS = ("frames", "detections", "tracks", "keypoints")
 PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
 FIT_STAGES = (1, 2, 3)  # the stages the default run fits
 EXPORT_PHASES = ("init", "stage1", "stage2", "stage3")
@@ -37,10 +38,15 @@ class Plan:
         self.work_dir = Path(self.config["work_dir"])
         self.results_dir = Path(self.config["results_dir"])
         self.adapters: dict[str, Adapter] = {}
+        names = [spec["name"] for spec in self.config["datasets"]]
+        unknown = sorted(set(self.config["skip_datasets"]) - set(names))
+        if unknown:
+            raise ConfigError(f"skip_datasets names {unknown}, which are not configured datasets ({names})")
         for spec in self.config["datasets"]:
             if spec["name"] in self.adapters:
                 raise ConfigError(f"dataset name {spec['name']!r} is used twice")
-            self.adapters[spec["name"]] = get_adapter(spec)
+            if spec["name"] not in self.config["skip_datasets"]:
+                self.adapters[spec["name"]] = get_adapter(spec)
 
     # ---- discovery ------------------------------------------------------------------------
 
@@ -60,6 +66,10 @@ class Plan:
         return self.adapter(dataset).sequence(seq)
 
     def chunks(self, dataset: str, seq: str) -> list[str]:
+        """The sequence's chunks: the adapter's (shots of the tracker output), ``["all"]`` for tracks
+        from the front end (it knows no shots)."""
+        if self.tracks_origin(dataset, seq) == "detect":
+            return ["all"]
         a = self.adapter(dataset)
         return a.chunks(a.sequence(seq))
 
@@ -86,14 +96,15 @@ class Plan:
 
     def final_targets(self) -> list[str]:
         """The default run's targets, per dataset: the report (``results/<dataset>/metrics.md``) when
-        sequences have ground truth, and the exports of every chunk of every sequence with a tracker
-        output; frames.h5 of sequences without one (slahmr imports PHALP / 4D-Humans results, it does
-        not run a tracker)."""
+        sequences have ground truth, the tracking table (``tracking.md``) when front-end tracks have
+        ground-truth identities, and the exports of every chunk of every sequence with tracks (imported,
+        or from the open front end: :meth:`tracks_origin`); frames.h5 of a sequence with
+        ``steps.tracks.source: import`` and no tracker output."""
         out = []
         for ds in self.datasets():
             evaluated = False
             for s in self.sequences(ds):
-                if self.tracks_source(ds, s.name) is None:
+                if self.tracks_origin(ds, s.name) is None:
                     out.append(self.artifact("frames", ds, s.name))
                     continue
                 for c in self.chunks(ds, s.name):
@@ -101,6 +112,8 @@ class Plan:
                     evaluated |= self.has_ground_truth(ds, s.name)
             if evaluated:
                 out.append(self.report_target(ds))
+            if self.tracking_sequences(ds):
+                out.append(self.tracking_target(ds))
         return out
 
     def export_dir(self, dataset: str, seq: str, chunk: str) -> str:
@@ -113,12 +126,39 @@ class Plan:
     def report_target(self, dataset: str) -> str:
         return str(self.results_dir / dataset / "metrics.md")
 
+    def tracking_target(self, dataset: str) -> str:
+        return str(self.results_dir / dataset / "tracking.md")
+
+    def tracking_inputs(self, dataset: str) -> dict[str, list[str]]:
+        """Inputs of the tracking rule: per sequence of :meth:`tracking_sequences` its frames.h5,
+        detections.h5, cameras.h5 of chunk ``all``, the last stage (the fits' alpha) and the ground truth."""
+        seqs = self.tracking_sequences(dataset)
+        last = f"stage{FIT_STAGES[-1]}"
+        return {"frames": [self.artifact("frames", dataset, s) for s in seqs],
+                "detections": [self.artifact("detections", dataset, s) for s in seqs],
+                "cameras": [self.artifact("cameras", dataset, s, "all") for s in seqs],
+                "stage": [self.artifact(last, dataset, s, "all") for s in seqs],
+                "gt": [f for s in seqs for f in self.ground_truth_files(dataset, s)]}
+
+    def tracking_args(self, dataset: str) -> str:
+        """``--sequence NAME FRAMES DETECTIONS CAMERAS STAGE ...`` of the tracking rule, shell-quoted."""
+        import shlex
+
+        ins = self.tracking_inputs(dataset)
+        return " ".join("--sequence " + " ".join(shlex.quote(x) for x in (s, *row))
+                        for s, *row in zip(self.tracking_sequences(dataset), ins["frames"], ins["detections"], ins["cameras"], ins["stage"]))
+
+    def tracking_sequences(self, dataset: str) -> list[str]:
+        """Sequences whose tracks come from the front end and that have ground truth (identities)."""
+        return [s.name for s in self.sequences(dataset)
+                if self.tracks_origin(dataset, s.name) == "detect" and self.has_ground_truth(dataset, s.name)]
+
     def evaluated_chunks(self, dataset: str) -> list[str]:
         """evaluate.h5 of every chunk of every sequence with tracks and ground truth."""
         return [
             self.artifact("evaluate", dataset, s.name, c)
             for s in self.sequences(dataset)
-            if self.tracks_source(dataset, s.name) is not None and self.has_ground_truth(dataset, s.name)
+            if self.tracks_origin(dataset, s.name) is not None and self.has_ground_truth(dataset, s.name)
             for c in self.chunks(dataset, s.name)
         ]
 
@@ -134,6 +174,20 @@ class Plan:
     def generated_datasets(self) -> dict[str, str]:
         """Datasets whose sequence folders a workflow rule generates (``synth``): name -> root."""
         return {n: str(a.root) for n, a in self.adapters.items() if getattr(a, "generates", False)}
+
+    def generated_roots(self) -> dict[str, str]:
+        """One generating dataset per root: root -> dataset name (the first configured). Datasets that
+        share a root (the demo and the demo with front-end tracks) share its generated sequences, so
+        their specs must be the same."""
+        out: dict[str, str] = {}
+        for name, root in self.generated_datasets().items():
+            first = out.setdefault(root, name)
+            if first != name:
+                a, b = self.adapter(first), self.adapter(name)
+                if [x.to_dict() for x in a.sequence_specs()] != [x.to_dict() for x in b.sequence_specs()]:
+                    raise ConfigError(f"datasets {first!r} and {name!r} generate into one root {root!r} with different "
+                                      "sequences; give one of them another root")
+        return out
 
     def generator_spec_json(self, dataset: str, seq: str) -> str:
         """Canonical JSON of a generated sequence's spec (a param of its rule: a change regenerates it)."""
@@ -183,7 +237,29 @@ class Plan:
         return sorted(str(f) for f in p.rglob("*") if f.is_file() and not f.name.startswith("."))
 
     def tracks_source(self, dataset: str, seq: str) -> DataSource | None:
+        """The sequence's tracker output (PHALP / 4D-Humans pkl, track_preds, PoseTrack), or None."""
         return self.adapter(dataset).tracks_source(self.sequence(dataset, seq))
+
+    def tracks_origin(self, dataset: str, seq: str) -> str | None:
+        """Where the sequence's tracks.h5 and keypoints.h5 come from: ``"import"`` (the tracks and
+        keypoints rules, from the tracker output), ``"detect"`` (the open front end: the detect and
+        associate rules) or None (``steps.tracks.source: import`` and no tracker output: no tracks).
+
+        ``steps.tracks.source: auto`` imports when the sequence has a tracker output, else detects.
+        """
+        source = self.params("tracks", dataset)["source"]
+        if source == "detect":
+            return "detect"
+        has_import = self.tracks_source(dataset, seq) is not None
+        if source == "import":
+            return "import" if has_import else None
+        return "import" if has_import else "detect"
+
+    def unscheduled(self, dataset: str, seq: str, why: str) -> str:
+        """A path no rule makes and no file has: the input of a rule that must not run for this
+        sequence (the tracks and keypoints rules of front-end sequences, the associate rule of imported
+        ones), so that Snakemake picks the other rule that writes the same file."""
+        return str(self.work_dir / ".unscheduled" / dataset / seq / why)
 
     def keypoints_source(self, dataset: str, seq: str) -> DataSource | None:
         return self.adapter(dataset).keypoints_source(self.sequence(dataset, seq))
@@ -199,6 +275,8 @@ class Plan:
     def tracks_inputs(self, dataset: str, seq: str) -> dict[str, Any]:
         """Inputs of the tracks rule: frames.h5, the tracker output (and its files: :meth:`folder_files`)
         and its shot file."""
+        if self.tracks_origin(dataset, seq) == "detect":
+            return {"frames": self.artifact("frames", dataset, seq), "source": self.unscheduled(dataset, seq, "tracks_from_the_front_end")}
         src = self.tracks_source(dataset, seq)
         if src is None:
             raise InputError(
@@ -215,6 +293,8 @@ class Plan:
         """Inputs of the keypoints rule: tracks.h5, frames.h5 and the keypoint file/folder (and its
         files) or model."""
         out = {"tracks": self.artifact("tracks", dataset, seq), "frames": self.artifact("frames", dataset, seq)}
+        if self.tracks_origin(dataset, seq) == "detect":
+            return {**out, "source": self.unscheduled(dataset, seq, "keypoints_from_the_front_end")}
         p = self.params("keypoints", dataset, seq)
         if p["source"] in ("onnx", "rtmlib"):  # the detector (rtmlib: its former name)
             out["model"] = str(p["detector"]["model"])
@@ -222,6 +302,47 @@ class Plan:
             out["source"] = str(p["path"])
             out["source_files"] = self.folder_files(dataset, p["path"])
         return out
+
+    def cameras_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the cameras rule: frames.h5, plus the people to mask out of SfM: tracks.h5 (boxes,
+        shots) of imported tracks, detections.h5 (per-person masks) of front-end ones."""
+        out = {"frames": self.artifact("frames", dataset, seq)}
+        origin = self.tracks_origin(dataset, seq)
+        if origin == "import":
+            out["tracks"] = self.artifact("tracks", dataset, seq)
+        elif origin == "detect":
+            out["detections"] = self.artifact("detections", dataset, seq)
+        return out
+
+    def associate_inputs(self, dataset: str, seq: str) -> dict[str, str]:
+        """Inputs of the associate rule: frames.h5, detections.h5 and (``steps.associate.cameras``) the
+        cameras of chunk ``all`` for the world cue; unscheduled for imported tracks."""
+        if self.tracks_origin(dataset, seq) != "detect":
+            return {"frames": self.artifact("frames", dataset, seq), "detections": self.unscheduled(dataset, seq, "tracks_are_imported")}
+        out = {"frames": self.artifact("frames", dataset, seq), "detections": self.artifact("detections", dataset, seq)}
+        if self.params("associate", dataset)["cameras"]:
+            out["cameras"] = self.artifact("cameras", dataset, seq, "all")
+        return out
+
+    def association_params(self, dataset: str) -> dict[str, Any]:
+        """The cue weights and track rules of ``steps.associate`` (the AssociateParams fields)."""
+        from .frontend._params import field_names
+        from .frontend.associate import AssociateParams
+
+        a = self.params("associate", dataset)
+        return {k: a[k] for k in field_names(AssociateParams)}
+
+    def associate_params(self, dataset: str, seq: str) -> dict[str, Any]:
+        """``slahmr associate --params``: the cue weights and track rules (``steps.associate`` less
+        ``cameras``, ``alpha``, ``bodies``), the selection (``steps.tracks``), the keypoint threshold
+        and the IK settings of the initial bodies (``steps.mocap``)."""
+        from .frontend.bodies import IK_KEYS
+
+        mocap = step_params("mocap", self.config.get("steps", {}).get("mocap", {}))
+        return {"associate": self.association_params(dataset),
+                "tracks": self.params("tracks", dataset, seq),
+                "keypoints": {"conf_threshold": self.params("keypoints", dataset)["conf_threshold"]},
+                "ik": {k: mocap[k] for k in IK_KEYS}}
 
     def params(self, step: str, dataset: str, seq: str | None = None, chunk: str | None = None) -> dict:
         """Resolved parameters of ``step`` for a dataset (and sequence-specific facts it implies)."""
@@ -232,7 +353,7 @@ class Plan:
         if step == "frames" and s.fps is not None:
             p["image_fps"] = float(s.fps)
         elif step == "tracks":
-            src = self.tracks_source(dataset, seq)
+            src = self.tracks_source(dataset, seq) if self.tracks_origin(dataset, seq) == "import" else None
             if src is not None:
                 if p["format"] == "auto":
                     p["format"] = src.format

@@ -1,5 +1,6 @@
 rule cameras:
-    """Relative cameras of one chunk: SfM on keyframes with people masked, or an import -> cameras.h5.
+    """Relative cameras of one chunk: SfM on keyframes with people masked (track boxes, or the front
+    end's per-person masks), or an import -> cameras.h5.
 
     COLMAP works in a temporary folder beside cameras.h5, removed unless steps.cameras.keep_work."""
     input:

@@ -6,6 +6,7 @@ import shlex
 from snakemake.exceptions import WorkflowError
 
 from slahmr import SlahmrError, failures
+from slahmr._util import canonical_json
 from slahmr.pipeline import FIT_STAGES, Plan
 from slahmr.runlock import release_stale_locks
 from slahmr.safe_pickle import TRUST_ENV
@@ -102,12 +103,8 @@ def mocap_body(wildcards):
 
 
 def cameras_inputs(wildcards):
-    """frames.h5, plus tracks.h5 (person masks, shots) when the sequence has a tracker output."""
-    d, s = wildcards.dataset, wildcards.seq
-    inputs = {"frames": PLAN.artifact("frames", d, s)}
-    if PLAN.tracks_source(d, s) is not None:
-        inputs["tracks"] = PLAN.artifact("tracks", d, s)
-    return inputs
+    """frames.h5, plus the people to mask: tracks.h5 (boxes, shots) or the front end's detections.h5 (masks)."""
+    return PLAN.cameras_inputs(wildcards.dataset, wildcards.seq)
 
 
 def cameras_params(wildcards):
@@ -124,7 +121,39 @@ def optional_input_arg(name):
     return lambda wildcards, input: f"--{name} {shlex.quote(input[name])}" if name in input.keys() else ""
 
 
-cameras_tracks_arg = optional_input_arg("tracks")
+def cameras_tracks_arg(wildcards, input):
+    """``--tracks <path>`` (imported tracks) or ``--detections <path>`` (the front end): the people SfM masks."""
+    return optional_input_arg("tracks")(wildcards, input) or optional_input_arg("detections")(wildcards, input)
+
+
+# ---- the open front end (steps.tracks.source: detect, or auto without a tracker output) ----
+def detect_params(wildcards):
+    return PLAN.params_json("detect", wildcards.dataset)
+
+
+def detect_threads(wildcards):
+    """steps.detect.threads of the dataset: the TFLite interpreters' threads are the job's threads."""
+    return PLAN.params("detect", wildcards.dataset)["threads"]
+
+
+def associate_inputs(wildcards):
+    """frames.h5, detections.h5 and the cameras of chunk all (world cues); unscheduled for imported tracks."""
+    return PLAN.associate_inputs(wildcards.dataset, wildcards.seq)
+
+
+def associate_params(wildcards):
+    return canonical_json(PLAN.associate_params(wildcards.dataset, wildcards.seq))
+
+
+def associate_alpha(wildcards):
+    return PLAN.params("associate", wildcards.dataset)["alpha"]
+
+
+def associate_bodies_arg(wildcards):
+    return "" if PLAN.params("associate", wildcards.dataset)["bodies"] else "--no-bodies"
+
+
+associate_cameras_arg = optional_input_arg("cameras")
 
 
 # ---- fits, evaluation, exports and report ----
@@ -185,6 +214,18 @@ def export_inputs(wildcards):
 
 def report_inputs(wildcards):
     return PLAN.evaluated_chunks(wildcards.dataset)
+
+
+def tracking_inputs(wildcards):
+    return PLAN.tracking_inputs(wildcards.dataset)
+
+
+def tracking_args(wildcards):
+    return PLAN.tracking_args(wildcards.dataset)
+
+
+def tracking_params(wildcards):
+    return canonical_json(PLAN.association_params(wildcards.dataset))
 
 
 # ---- the open priors (offline: `snakemake train_prior`) ----

@@ -1,7 +1,8 @@
 # Generated datasets (type synth): one rule per dataset, one job per sequence, writing the
 # sequence's generic-layout folder (frames/, track_preds/, shot_idcs.json, gt.npz, cameras_gt.npz,
-# meta.json) that the frames, tracks, keypoints and evaluate rules read.
-for _ds, _root in PLAN.generated_datasets().items():
+# meta.json) that the frames, tracks, keypoints and evaluate rules read. Datasets sharing a root
+# share one rule (Plan.generated_roots).
+for _root, _ds in PLAN.generated_roots().items():
 
     rule:
         name:

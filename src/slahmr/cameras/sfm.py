@@ -104,13 +104,15 @@ def prepare_images(
     boxes: np.ndarray | None = None,
     present: np.ndarray | None = None,
     dilate_px: float = 10.0,
+    people=None,
 ) -> SfmImages:
     """Link (or downscale) the keyframes into ``work/images`` and write person masks.
 
     Args:
         frame_paths (K,): keyframe image files; frame_size: their (width, height).
         max_side: downscale so that the longer side is at most this (never upscale).
-        boxes (B,K,4), present (B,K): track boxes in frame pixels at the keyframes, or None.
+        boxes (B,K,4), present (B,K): track boxes in frame pixels at the keyframes, or None;
+        people: :class:`~slahmr.cameras.masks.PeopleMasks` of the keyframes (instead of boxes), or None.
     """
     img_dir = work / "images"
     img_dir.mkdir(parents=True, exist_ok=True)
@@ -138,9 +140,9 @@ def prepare_images(
                 raise OSError(f"{img_dir / name}: could not write")
         names.append(name)
     mask_dir = None
-    if boxes is not None and np.asarray(boxes).size and np.asarray(present).any():
+    if people is not None or (boxes is not None and np.asarray(boxes).size and np.asarray(present).any()):
         mask_dir = work / "masks"
-        write_masks(mask_dir, names, boxes, present, w, h, dilate_px=dilate_px, scale=s)
+        write_masks(mask_dir, names, boxes, present, w, h, dilate_px=dilate_px, scale=s, people=people)
     return SfmImages(names, img_dir, mask_dir, w, h, s)
 
 

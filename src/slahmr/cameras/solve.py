@@ -160,11 +160,13 @@ class _Solve:
 
 
 def _match(frame_paths: Sequence[Path], frame_size: tuple[int, int], work: Path, p: dict, intrins: np.ndarray | None,
-           boxes: np.ndarray | None, present: np.ndarray | None, diag: dict, timings: dict) -> tuple[sfm.SfmImages, dict, Path, sfm.ViewGraph]:
+           boxes: np.ndarray | None, present: np.ndarray | None, diag: dict, timings: dict,
+           people=None) -> tuple[sfm.SfmImages, dict, Path, sfm.ViewGraph]:
     """Step 1: SfM images (people masked), features and verified matches. Returns ``(images, p
     with the scaled verification threshold, database, view graph)``."""
     t0 = time.perf_counter()
-    images = sfm.prepare_images(frame_paths, work, frame_size, p["max_side"], boxes, present, p["mask"]["dilate_px"] if p["mask"]["enabled"] else 0)
+    images = sfm.prepare_images(frame_paths, work, frame_size, p["max_side"], boxes, present, p["mask"]["dilate_px"] if p["mask"]["enabled"] else 0,
+                                people)
     if not p["mask"]["enabled"]:
         images.mask_dir = None
     # the verification threshold separates parallax (which shrinks with the image) from noise
@@ -277,6 +279,7 @@ def solve_sfm(
     intrins: np.ndarray | None = None,
     boxes: np.ndarray | None = None,
     present: np.ndarray | None = None,
+    people=None,
 ) -> Cameras:
     """Cameras for ``n_frames`` chunk frames from SfM on the keyframes (the decision flow of the
     module docstring, one helper per step).
@@ -287,7 +290,8 @@ def solve_sfm(
         work: an empty COLMAP work folder.
         p: ``steps.cameras`` parameters.
         intrins (4,): known intrinsics in frame pixels (held fixed), or None to estimate.
-        boxes (B,K,4), present (B,K): person boxes at the keyframes (frame pixels), or None.
+        boxes (B,K,4), present (B,K): person boxes at the keyframes (frame pixels), or None;
+        people: :class:`~slahmr.cameras.masks.PeopleMasks` of the keyframes (instead of boxes), or None.
     """
     t_start = time.perf_counter()
     thr = p["checks"]
@@ -296,7 +300,7 @@ def solve_sfm(
     log_file = work / "colmap.log" if p["colmap_log"] else None
     with sfm.colmap_logging(log.isEnabledFor(logging.DEBUG), log_file):
         sfm.seed_colmap(int(p["seed"]))
-        images, p, db, vg = _match(frame_paths, frame_size, work, p, intrins, boxes, present, diag, timings)
+        images, p, db, vg = _match(frame_paths, frame_size, work, p, intrins, boxes, present, diag, timings, people)
         K_sfm, intr_source = _intrinsics(db, vg, images, intrins, p, diag, timings)
         st = _Solve(p, key_frames, n_frames, work, images, db, vg, K_sfm, intr_source, diag, timings, t_start)
         t0 = time.perf_counter()

@@ -27,6 +27,7 @@ from ..geometry import default_intrinsics
 from .assemble import STATUS, to_first_frame
 from .ground import chunk_ground, no_ground
 from .imports import read_source, rows_for_chunk
+from .masks import PeopleMasks
 from .solve import Cameras, solve_sfm
 
 log = logging.getLogger(__name__)
@@ -117,6 +118,16 @@ def _imported(p: dict, frames: artifacts.Artifact, chunk_idx: np.ndarray, where:
     return Cameras(R1, t1, intr, status, method, units, opt_scale=(units == "sfm" and not static), diagnostics=diag)
 
 
+def _detection_masks(detections_h5: str | Path, n_frames: int, idx: np.ndarray) -> PeopleMasks:
+    """The front end's people masks at frames ``idx`` (PeopleMasks)."""
+    from ..frontend.schema import read_detections
+
+    det = read_detections(detections_h5)
+    if det["masks"].shape[0] != n_frames:
+        raise InputError(f"{detections_h5}: {det['masks'].shape[0]} frames, but the frames have {n_frames}")
+    return PeopleMasks.from_detections(det, idx)
+
+
 def _ground(cams: Cameras, tracks: artifacts.Artifact | None, idx: np.ndarray, p: dict) -> dict:
     """The ground attribute of the chunk: its points, the people's up from the tracks (when they
     carry body parameters) or the cameras' up."""
@@ -136,6 +147,7 @@ def estimate_cameras(
     chunk: str = "all",
     params: dict | None = None,
     work_dir: str | Path | None = None,
+    detections_h5: str | Path | None = None,
 ) -> artifacts.Artifact:
     """Cameras of one chunk -> ``out_h5`` (the ``cameras`` artifact). Returns the written artifact.
 
@@ -146,6 +158,8 @@ def estimate_cameras(
         params: ``steps.cameras`` overrides (defaults from the config schema).
         work_dir: COLMAP work folder to use and keep (default: a temporary folder beside
             ``out_h5``, removed afterwards unless ``keep_work``).
+        detections_h5: optional detections artifact of the open front end: its per-person masks
+            are masked out of SfM (instead of track boxes).
     """
     t0 = time.perf_counter()
     out_h5 = Path(out_h5)
@@ -161,7 +175,7 @@ def estimate_cameras(
     where = f"{frames_h5} chunk {chunk}"
     method = p["method"]
     intrins = known_intrinsics(p, frames)
-    inputs = {"frames": frames_h5, **({"tracks": tracks_h5} if tracks_h5 else {})}
+    inputs = {"frames": frames_h5, **({"tracks": tracks_h5} if tracks_h5 else {}), **({"detections": detections_h5} if detections_h5 else {})}
     if work_dir is not None:  # a workflow output: it must exist whatever the method
         work_dir = Path(work_dir)
         if work_dir.exists():
@@ -180,8 +194,10 @@ def estimate_cameras(
         if len(kf) < 3:
             kf = np.arange(T)
         paths = frame_paths(frames)
-        boxes = present = None
-        if tracks is not None and p["mask"]["enabled"]:
+        boxes = present = people = None
+        if detections_h5 is not None and p["mask"]["enabled"]:
+            people = _detection_masks(detections_h5, N, idx[kf])
+        elif tracks is not None and p["mask"]["enabled"]:
             boxes, present = _tracks_boxes(tracks, frames, idx[kf])
         tmp = work_dir is None
         if tmp:
@@ -190,7 +206,7 @@ def estimate_cameras(
         else:
             work = work_dir
         try:
-            cams = solve_sfm([paths[i] for i in idx[kf]], (W, H), kf, T, work, p, intrins, boxes, present)
+            cams = solve_sfm([paths[i] for i in idx[kf]], (W, H), kf, T, work, p, intrins, boxes, present, people)
         finally:
             if tmp and not p["keep_work"]:
                 shutil.rmtree(work, ignore_errors=True)
@@ -240,6 +256,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("frames", help="frames.h5 of the sequence")
     parser.add_argument("out", help="output cameras.h5")
     parser.add_argument("--tracks", help="tracks.h5 (person boxes are masked out of SfM; needed for shot-K chunks)")
+    parser.add_argument("--detections", help="detections.h5 of the open front end (its per-person masks are masked out of SfM)")
     parser.add_argument("--chunk", default="all", help="all | <start>-<end> (frame range, end exclusive) | shot-<k>")
     parser.add_argument("--method", choices=("sfm", "droid", "gt", "static"), help="camera source (default: steps.cameras.method)")
     parser.add_argument("--source", help="camera file for --method droid|gt (cameras.npz, cameras_gt.npz, *_pv.txt)")
@@ -262,7 +279,7 @@ def run(args) -> int:
         except ValueError:
             raise ConfigError(f"--intrins {args.intrins!r}: expected four numbers fx,fy,cx,cy") from None
         p["intrins_units"] = "frames"
-    art = estimate_cameras(args.frames, args.out, args.tracks, args.chunk, p, args.work_dir)
+    art = estimate_cameras(args.frames, args.out, args.tracks, args.chunk, p, args.work_dir, args.detections)
     d = art.attrs["diagnostics"]
     st = art["status"]
     counts = ", ".join(f"{artifacts.CAMERA_STATUS[int(c)]} {int(n)}" for c, n in zip(*np.unique(st, return_counts=True)))

@@ -21,3 +21,8 @@ def from_mapping(cls, d: dict[str, Any] | None, what: str):
 def as_dict(obj) -> dict[str, Any]:
     """The fields of a parameter dataclass as a plain dict (for provenance)."""
     return {f.name: getattr(obj, f.name) for f in fields(obj)}
+
+
+def field_names(cls) -> tuple[str, ...]:
+    """The field names of a parameter dataclass (the keys its config block shares with it)."""
+    return tuple(f.name for f in fields(cls))

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+IK_KEYS = ("ik_iters", "spine_weight", "shape_prior_weight", "pose_prior", "pose_smooth")  # the steps.mocap keys of the IK
+
 MIN_WEIGHT = 0.5  # landmarks with visibility below this do not place the body (unless too few do)
 GN_STEPS = 3
 
@@ -91,8 +93,7 @@ def track_bodies(model, world: np.ndarray, cam_root: np.ndarray, ik: dict | None
     Args:
         model: a :class:`slahmr.body.base.BodyModel`; world (K, 33, 3) world landmarks (camera axes,
             origin between the hips); cam_root (K, 3) their camera-frame origin (:func:`camera_root`);
-        ik: overrides of the IK settings (``steps.mocap`` keys: ``ik_iters``, ``spine_weight``,
-            ``shape_prior_weight``, ``pose_prior``, ``pose_smooth``).
+        ik: overrides of the IK settings (``steps.mocap`` keys, :data:`IK_KEYS`).
     """
     import torch
 

@@ -148,6 +148,10 @@ def associate_step(frames_h5: str | os.PathLike, detections_h5: str | os.PathLik
     if bad:
         raise InputError(f"unknown association parameter sections {bad}; expected associate, tracks, keypoints, ik")
     pa = AssociateParams.from_dict(params.get("associate"))
+    source = (params.get("tracks") or {}).get("source", "detect")
+    log.info("tracks from the open front end (steps.tracks.source: %s%s), %s cues", source,
+             ": the sequence has no tracker output" if source == "auto" else "",
+             f"world (cameras {cameras_h5}, alpha {alpha:g})" if cameras_h5 is not None else "camera-frame")
     art = read_detections(detections_h5)
     N = int(art["masks"].shape[0])
     cams = None

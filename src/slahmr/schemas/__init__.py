@@ -3,7 +3,7 @@
 * ``config.schema.yaml``: the pipeline configuration (read by :mod:`slahmr.config` and Snakemake);
 * one module per step declaring its HDF5 artifact schema with :class:`~slahmr.artifacts.Field`,
   :class:`~slahmr.artifacts.Attr` and :class:`~slahmr.artifacts.Schema`: :mod:`.frames`,
-  :mod:`.tracks`, :mod:`.keypoints`, :mod:`.cameras`, :mod:`.evaluate`, :mod:`.mocap`,
+  :mod:`.detections` (the open front end), :mod:`.tracks`, :mod:`.keypoints`, :mod:`.cameras`, :mod:`.evaluate`, :mod:`.mocap`,
   :mod:`.synth` (the generator's skeletons) and :mod:`.fit` (stages 1-3).
 
 Importing this package registers the artifact schemas with :mod:`slahmr.artifacts` in the order of
@@ -13,6 +13,7 @@ use. Read and write artifacts through :func:`slahmr.artifacts.read` / :func:`sla
 
 from ..artifacts import register
 from .cameras import CAMERA_STATUS, CAMERAS
+from .detections import DETECTIONS
 from .evaluate import EVALUATE
 from .fit import STAGE1, STAGE2, STAGE3
 from .frames import FRAMES
@@ -21,8 +22,8 @@ from .mocap import MOCAP
 from .synth import SYNTH_SKELETONS
 from .tracks import TRACKS
 
-ARTIFACTS = (FRAMES, TRACKS, KEYPOINTS, CAMERAS, EVALUATE, MOCAP, SYNTH_SKELETONS, STAGE1, STAGE2, STAGE3)
+ARTIFACTS = (FRAMES, DETECTIONS, TRACKS, KEYPOINTS, CAMERAS, EVALUATE, MOCAP, SYNTH_SKELETONS, STAGE1, STAGE2, STAGE3)
 for _schema in ARTIFACTS:
     register(_schema)
 
-__all__ = ["ARTIFACTS", "CAMERAS", "CAMERA_STATUS", "EVALUATE", "FRAMES", "KEYPOINTS", "MOCAP", "STAGE1", "STAGE2", "STAGE3", "SYNTH_SKELETONS", "TRACKS"]
+__all__ = ["ARTIFACTS", "CAMERAS", "CAMERA_STATUS", "DETECTIONS", "EVALUATE", "FRAMES", "KEYPOINTS", "MOCAP", "STAGE1", "STAGE2", "STAGE3", "SYNTH_SKELETONS", "TRACKS"]

@@ -33,6 +33,14 @@ properties:
     type: array
     default: []
     items: {$ref: "#/$defs/dataset"}
+  skip_datasets:
+    type: array
+    default: []
+    items: {type: string}
+    description: >
+      names of configured datasets the run leaves out (validated, never scheduled); config.yaml skips
+      demo_frontend, the demo with tracks from the open front end, which doubles the demo's time:
+      `snakemake --cores 2 --config skip_datasets=[]` runs it beside the demo
   body: {$ref: "#/$defs/body"}
   steps:
     type: object
@@ -40,6 +48,8 @@ properties:
     additionalProperties: false
     properties:
       frames: {$ref: "#/$defs/frames"}
+      detect: {$ref: "#/$defs/detect"}
+      associate: {$ref: "#/$defs/associate"}
       evaluate: {$ref: "#/$defs/evaluate"}
       fit: {$ref: "#/$defs/fit"}
       tracks: {$ref: "#/$defs/tracks"}
@@ -462,12 +472,68 @@ $defs:
                   small_change: {type: number}
                   neg_change: {type: number}
 
+  detect:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: "the open CPU front end, per frame: BlazePose detector on the frame and tiles, landmarker, masks, camera-frame placement -> detections.h5 (docs/frontend.md; runs when steps.tracks.source resolves to detect)"
+    properties:
+      min_score: {type: number, minimum: 0, maximum: 1, default: 0.3, description: "detector score threshold (sigmoid; MediaPipe decodes from 0.2, the landmarker confirms)"}
+      nms_iou: {type: number, minimum: 0, maximum: 1, default: 0.3, description: weighted NMS IoU of the detector's boxes (MediaPipe's value)}
+      tile_frac: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "tile side / shorter frame side for the detector's overlapping tiles (0: whole frame only)"}
+      tile_overlap: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.3, description: least overlap of neighbouring tiles, fraction of a side}
+      roi_nms: {type: number, minimum: 0, maximum: 1, default: 0.6, description: candidate ROIs overlapping more (box IoU) are merged before the landmarker runs}
+      min_presence: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "a person needs at least this landmarker pose presence"}
+      min_visibility: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "... and at least this mean visibility of its 33 landmarks (removes ghosts from tiles cut through the background)"}
+      dedupe_iou: {type: number, minimum: 0, maximum: 1, default: 0.5, description: two people whose masks overlap by a larger IoU are one}
+      dedupe_contained: {type: number, minimum: 0, maximum: 1, default: 0.8, description: "... or whose smaller mask lies inside the other by more than this fraction"}
+      dedupe_kp_frac: {type: number, minimum: 0, default: 0.1, description: "... or whose landmarks visible in both are closer than this x the person's size"}
+      detect_every: {type: integer, minimum: 1, default: 10, description: "run the detector every N frames (and on the first frame and whenever a re-cropped person is lost)"}
+      track: {type: boolean, default: true, description: "re-crop people from the previous frame's landmarks (MediaPipe's tracking: no detector needed while people stay in view)"}
+      refine_heatmaps: {type: boolean, default: true, description: refine the landmarks on the landmarker's heatmaps}
+      mask_side: {type: integer, minimum: 16, default: 320, description: "longer side of the people-mask grid, px (never finer than the frame)"}
+      segmentation: {type: boolean, default: false, description: also store the selfie segmentation of every frame}
+      threads: {type: integer, minimum: 1, default: 1, description: "TFLite interpreter threads; the detect rule's threads"}
+      focal: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "focal length (px) of the camera-frame placement; null: 0.5 (W + H), what tracks.h5 assumes"}
+      max_people: {type: integer, minimum: 1, maximum: 127, default: 20, description: "at most this many people per frame, best presence first (masks are int8 labels)"}
+
+  associate:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: "per-frame people -> tracks (Hungarian assignment on overlap, keypoints and 3D location, paper section 4.2) -> tracks.h5 + keypoints.h5 with the initial bodies; the selection, gap filling and keypoint threshold are steps.tracks / steps.keypoints (docs/frontend.md)"
+    properties:
+      cameras: {type: boolean, default: true, description: "predict the 3D cue in the world frame with the sequence's cameras (cameras.h5 of chunk all, SfM with the people's masks from detections.h5); false: camera-frame cues only"}
+      alpha: {type: number, exclusiveMinimum: 0, default: 1.0, description: "camera scale of the world cue: x_c = R x_w + alpha t (1: the SfM translation taken as metres)"}
+      bodies: {type: boolean, default: true, description: "initial bodies from the world landmarks by IK to the body model (steps.mocap IK settings); false: tracks.h5 has_params false"}
+      w_overlap: {type: number, minimum: 0, default: 1.0, description: "weight of the mask / box overlap cost (1 - IoU with the track's motion-shifted last mask)"}
+      w_kp: {type: number, minimum: 0, default: 1.0, description: weight of the keypoint distance cost}
+      kp_scale: {type: number, exclusiveMinimum: 0, default: 0.5, description: "keypoint distance unit: this x the track's box height"}
+      w_3d: {type: number, minimum: 0, default: 1.0, description: "weight of the 3D location cost (0: image cues only)"}
+      world_scale: {type: number, exclusiveMinimum: 0, default: 0.5, description: "3D distance unit across the viewing ray, m (SfM units x alpha in the world)"}
+      depth_scale: {type: number, exclusiveMinimum: 0, default: 0.25, description: "3D distance unit along the viewing ray, as a fraction of the depth"}
+      w_parent: {type: number, minimum: 0, default: 0.3, description: cost bonus when the detection was re-cropped from the track's last detection}
+      max_cost: {type: number, exclusiveMinimum: 0, default: 0.75, description: pairs with a higher cost are never matched}
+      min_hits: {type: integer, minimum: 1, default: 3, description: detections that confirm a new track (a tentative track dies at its first miss)}
+      max_age: {type: integer, minimum: 0, default: 15, description: "frames a confirmed track may go unmatched (an occlusion: it coasts on its prediction) before it ends"}
+      velocity: {type: boolean, default: true, description: "predict with a damped constant velocity (false: the last observation)"}
+      velocity_damping: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "v <- d v + (1 - d) (latest displacement per frame)"}
+      max_predict: {type: integer, minimum: 0, default: 10, description: frames ahead that the velocity extrapolates (a longer gap holds the position there)}
+      loc_smoothing: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "a track's 3D location: this x its prediction + the rest x the new detection"}
+      max_step_3d: {type: number, exclusiveMinimum: 0, default: 0.1, description: "3D velocity cap, m per frame"}
+      min_presence: {type: number, minimum: 0, maximum: 1, default: 0.5, description: detections with a lower landmarker presence are ignored}
+      kp_conf: {type: number, minimum: 0, maximum: 1, default: 0.4, description: keypoints with a lower confidence do not count in the keypoint cost}
+
   tracks:
     type: object
     default: {}
     additionalProperties: false
     description: import a tracker's output (PHALP / 4D-Humans pkl, SLAHMR track_preds JSON, PoseTrack annotations) -> tracks.h5
     properties:
+      source:
+        enum: [auto, import, detect]
+        default: auto
+        description: "where the tracks come from: import (the dataset's tracker output: PHALP / 4D-Humans pkl, track_preds, PoseTrack), detect (the open CPU front end: steps.detect and steps.associate, docs/frontend.md), or auto (import when the sequence has a tracker output, else detect; the tracks or associate log says which)"
       format:
         enum: [auto, phalp_pkl, track_preds, posetrack]
         default: auto
@@ -692,8 +758,8 @@ $defs:
         default: {}
         additionalProperties: false
         properties:
-          enabled: {type: boolean, default: true, description: mask people (tracks.h5 boxes) out of SfM}
-          dilate_px: {type: number, minimum: 0, default: 10, description: margin around each box, SfM pixels}
+          enabled: {type: boolean, default: true, description: "mask people out of SfM: tracks.h5 boxes of imported tracks, detections.h5 per-person masks of the open front end"}
+          dilate_px: {type: number, minimum: 0, default: 10, description: "margin around each box or mask, SfM pixels"}
       features:
         type: object
         default: {}

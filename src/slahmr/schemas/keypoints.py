@@ -13,7 +13,7 @@ KEYPOINTS = Schema(
         Field("keypoints", "float32", ("B", "T", 17, 3), "x, y (pixels of the extracted frames) and confidence in [0, 1]", unit="px"),
     ),
     attrs=(
-        Attr("source_format", "str", "vitpose_pkl | track_preds_json | openpose_json | posetrack | onnx (the detector; files of slahmr <= 0.1.0 say rtmlib) | synth"),
+        Attr("source_format", "str", "vitpose_pkl | track_preds_json | openpose_json | posetrack | onnx (the detector; files of slahmr <= 0.1.0 say rtmlib) | synth | detect (the open front end)"),
         Attr("source", "str", "path of the imported file(s), or the detector model"),
         Attr("conf_threshold", "float", "confidences below this were set to 0"),
         Attr("warnings", "json", "counted import warnings, list of strings"),

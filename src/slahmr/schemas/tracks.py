@@ -27,7 +27,7 @@ TRACKS = Schema(
         Field("conf", "float32", ("B", "T"), "detection confidence (0 where not detected)", optional=True),
     ),
     attrs=(
-        Attr("source_format", "str", "phalp_pkl | 4dhumans_pkl | track_preds_json | posetrack | ground_truth | synth"),
+        Attr("source_format", "str", "phalp_pkl | 4dhumans_pkl | track_preds_json | posetrack | ground_truth | synth | detect (the open front end, docs/frontend.md)"),
         Attr("source", "str", "path of the imported file or folder"),
         Attr("focal", "float", "focal length the camera-frame translations assume (official: 0.5 (W + H))", unit="px"),
         Attr("width", "int", "frame width the boxes refer to", unit="px"),

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import InputError, artifacts
+from .. import ConfigError, InputError, artifacts
 from ..config import step_params
 from .grid import grid_arrays, ternary_visibility
 from .read import read_detections, tracker_scale
@@ -31,9 +31,13 @@ def import_tracks(
     no track survives the selection, naming the longest track and the rule.
     """
     p = step_params("tracks", params)
+    if p["source"] == "detect":
+        raise ConfigError("steps.tracks.source is detect: the tracks come from `slahmr detect` + `slahmr associate` (docs/frontend.md), not an import")
     artifacts.check_output_path(out_h5)
     frames = artifacts.read(frames_h5, "frames")
     source = Path(source)
+    log.info("tracks imported from %s (steps.tracks.source: %s%s)", source, p["source"],
+             ": the sequence has a tracker output, imports win" if p["source"] == "auto" else "")
     det = read_detections(source, frames, p["format"], p["match"], p["shots"])
     T = frames.dims["N"]
     image_size = det.image_size or (tuple(p["tracker_image_size"]) if p["tracker_image_size"] else None)

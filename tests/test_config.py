@@ -71,7 +71,7 @@ def _with_override(steps: dict) -> dict:
         ({"frames": {"fps": -2}}, r"datasets\[c\]\.steps\.frames: fps: -2 is less than or equal to the minimum of 0"),
         ({"cameras": {"threads": 0}}, r"datasets\[c\]\.steps\.cameras: threads: 0 is less than the minimum of 1"),
         ({"tracks": {"typo": 1}}, r"datasets\[c\]\.steps\.tracks: unknown key 'typo'"),
-        ({"frame": {"fps": 30}}, r"datasets\[c\]\.steps\.frame: unknown step; known: \['cameras', "),
+        ({"frame": {"fps": 30}}, r"datasets\[c\]\.steps\.frame: unknown step; known: \['associate', 'cameras', "),
         ({"mocap": {"fps": 30}}, r"datasets\[c\]\.steps\.mocap: mocap runs once for all datasets"),
     ],
 )

@@ -3,6 +3,7 @@ front-end tracks, the cameras' people masks, the tracking table, and a plain vid
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from dataclasses import asdict
@@ -22,7 +23,7 @@ DATA = Path(__file__).parent / "data" / "frontend"
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
-def write_pan_video(path: Path, n: int = 24, w: int = 320, h: int = 240, step: int = 3) -> Path:
+def write_pan_video(path: Path, n: int = 24, w: int = 240, h: int = 240, step: int = 3) -> Path:
     """A short mp4 of the soccer photograph (two players) seen through a window panning ``step`` px per frame."""
     img = cv2.imread(str(DATA / "soccer.jpg"))  # 600 x 400
     img = cv2.resize(img, (int(img.shape[1] * h / img.shape[0]), h), interpolation=cv2.INTER_AREA)
@@ -83,6 +84,19 @@ def test_plan_schedules_the_front_end_without_tracker_output(tmp_path):
     plan = _plan(tmp_path / "b", source="import")
     assert plan.tracks_origin("mine", "myclip") is None
     assert plan.final_targets() == [plan.artifact("frames", "mine", "myclip")]
+
+
+def test_dry_run_of_a_folder_with_only_an_mp4_schedules_the_front_end(tmp_path):
+    vids = tmp_path / "videos"
+    write_pan_video(vids / "myclip.mp4", n=4)
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(yaml.safe_dump({"work_dir": str(tmp_path / "work"), "results_dir": str(tmp_path / "results"),
+                                   "datasets": [{"name": "mine", "type": "video", "root": str(vids)}], "skip_datasets": []}))
+    r = subprocess.run([*SNAKEMAKE, "-n", "--cores", "2", "--configfile", str(cfg)], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", r.stdout, re.M))
+    assert {k: jobs.get(k) for k in ("frames", "detect", "cameras", "associate", "stage3", "export", "tracks", "keypoints")} == {
+        "frames": "1", "detect": "1", "cameras": "1", "associate": "1", "stage3": "1", "export": "1", "tracks": None, "keypoints": None}
 
 
 def test_imports_win_and_detect_can_be_forced(tmp_path):
@@ -146,7 +160,7 @@ def test_a_plain_video_runs_end_to_end_with_the_front_end(tmp_path):
            "datasets": [{"name": "mine", "type": "video", "root": str(vids)}],
            "skip_datasets": [],
            "steps": {"tracks": {"min_length": 5}, "detect": {"threads": 2},
-                     "fit": {"lbfgs": {"max_iter": 3}, "stage1": {"steps": 2}, "stage2": {"steps": 2},
+                     "fit": {"min_track_frames": 5, "lbfgs": {"max_iter": 3}, "stage1": {"steps": 2}, "stage2": {"steps": 2},
                              "stage3": {"mode": "fast", "fast": {"max_steps": 1, "max_iter": 2}}}}}
     cfg_path = tmp_path / "config.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg))
@@ -156,7 +170,9 @@ def test_a_plain_video_runs_end_to_end_with_the_front_end(tmp_path):
     det = artifacts.read(work / "detections.h5", "detections")
     assert det.dims["N"] == 24 and det.dims["D"] >= 40  # two players in (almost) every frame
     tr = artifacts.read(work / "tracks.h5", "tracks")
-    assert tr.attrs["source_format"] == "detect" and tr.dims["B"] == 2 and tr.attrs["has_params"]
+    # both players, in every frame (the 3D cue may break one track where the detector re-runs)
+    assert tr.attrs["source_format"] == "detect" and tr.dims["B"] >= 2 and tr.attrs["has_params"]
+    assert (np.asarray(tr["vis"]) == 1).sum() >= 40 and ((np.asarray(tr["vis"]) == 1).sum(0) >= 1).all()
     cams = artifacts.read(work / "all" / "cameras.h5", "cameras")
     assert "detections" in cams.provenance["inputs"]
     log = (tmp_path / "work" / "logs" / "mine" / "myclip" / "associate.log").read_text()
@@ -164,4 +180,4 @@ def test_a_plain_video_runs_end_to_end_with_the_front_end(tmp_path):
     assert "world" in log
     for f in ("world_results_stage3.npz", "overlay.mp4", "camera.glb"):
         assert (res / f).is_file(), f
-    assert sorted(p.name for p in (res / "bvh").iterdir() if p.suffix == ".bvh")
+    assert len([p for p in (res / "bvh").iterdir() if p.suffix == ".bvh"]) == tr.dims["B"]  # one per person

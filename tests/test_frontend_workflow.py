@@ -63,8 +63,7 @@ def test_config_blocks_have_the_front_end_defaults_and_are_validated():
         validate_config({"steps": {"detect": {"detect_every": 0}}})
     with pytest.raises(ConfigError, match="'fetch' is not one of"):
         validate_config({"steps": {"tracks": {"source": "fetch"}}})
-    with pytest.raises(ConfigError, match="skip_datasets"):
-        Plan({"datasets": [], "skip_datasets": ["nope"]})
+    assert Plan({"datasets": [{"name": "a", "type": "video", "root": "."}], "skip_datasets": ["nope"]}).datasets() == ["a"]
 
 
 def test_plan_schedules_the_front_end_without_tracker_output(tmp_path):

@@ -38,10 +38,6 @@ class Plan:
         self.work_dir = Path(self.config["work_dir"])
         self.results_dir = Path(self.config["results_dir"])
         self.adapters: dict[str, Adapter] = {}
-        names = [spec["name"] for spec in self.config["datasets"]]
-        unknown = sorted(set(self.config["skip_datasets"]) - set(names))
-        if unknown:
-            raise ConfigError(f"skip_datasets names {unknown}, which are not configured datasets ({names})")
         for spec in self.config["datasets"]:
             if spec["name"] in self.adapters:
                 raise ConfigError(f"dataset name {spec['name']!r} is used twice")

@@ -40,7 +40,9 @@ properties:
     description: >
       names of configured datasets the run leaves out (validated, never scheduled); config.yaml skips
       demo_frontend, the demo with tracks from the open front end, which doubles the demo's time:
-      `snakemake --cores 2 --config skip_datasets=[]` runs it beside the demo
+      `snakemake --cores 2 --config skip_datasets=[]` runs it beside the demo. Names that are not
+      configured datasets are ignored (config.yaml's list stays in force under --configfile my.yaml,
+      which replaces the datasets)
   body: {$ref: "#/$defs/body"}
   steps:
     type: object

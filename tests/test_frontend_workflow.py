@@ -150,6 +150,38 @@ def test_tracking_table_rows_and_counts():
     assert text.count("\n| ") == 1 + len(CUES) and "| + cameras and alpha | 2 | 0.600 | 0.667 |" in text
 
 
+class _Art(dict):
+    """An artifact stand-in: datasets by name, ``attrs`` and ``path``."""
+
+    def __init__(self, data, attrs=None, path="mem.h5"):
+        super().__init__(data)
+        self.attrs, self.path = attrs or {}, path
+
+
+def test_tracking_rows_on_a_camera_jump_need_the_fits_alpha():
+    # the camera slides 1 m sideways between frames 9 and 10, SfM translations are 4 units per metre
+    from test_frontend_associate import scene, still
+
+    from slahmr.frontend.metrics import sequence_tracking
+
+    T = 20
+    people = np.zeros((2, T, 3))
+    people[0], people[1] = [0, 0, 5], [1.0, 0, 5]
+    R, _ = still(T)
+    t_m = -np.where(np.arange(T)[:, None] >= 10, [1.0, 0, 0], [0.0, 0, 0])
+    obs, truth = scene(people, R, t_m)
+    D = len(obs.frame)
+    det = _Art({"frame": obs.frame, "boxes": obs.boxes, "keypoints": obs.keypoints, "cam_root": obs.loc,
+                "presence": np.ones(D), "parent": np.full(D, -1), "masks": np.full((T, 4, 4), -1, np.int8)},
+               {"mask_scale": 4 / 640})
+    cams = _Art({"frame_index": np.arange(T), "R_w2c": R, "t_w2c": 4 * t_m})
+    gt_boxes, gt_valid = np.zeros((2, T, 4)), np.zeros((2, T), bool)
+    gt_boxes[truth, obs.frame], gt_valid[truth, obs.frame] = obs.boxes, True
+    rows = sequence_tracking(det, cams, 0.25, gt_boxes, gt_valid)
+    assert rows["+ cameras (alpha = 1)"]["num_switches"] >= 1  # alpha = 1 puts the jump 3 m off
+    assert rows["+ cameras and alpha"]["num_switches"] == 0 and rows["+ cameras and alpha"]["idf1"] == pytest.approx(1.0)
+
+
 @pytest.mark.slow
 def test_a_plain_video_runs_end_to_end_with_the_front_end(tmp_path):
     pytest.importorskip("ai_edge_litert")

@@ -277,7 +277,7 @@ class Plan:
         if src is None:
             raise InputError(
                 f"dataset {dataset!r}, sequence {seq!r}: no tracker output found (see docs/datasets.md for where "
-                "the adapter looks); slahmr imports PHALP / 4D-Humans results, it does not run a tracker"
+                "the adapter looks) and steps.tracks.source is import; auto or detect runs the open front end (docs/frontend.md)"
             )
         out: dict[str, Any] = {"frames": self.artifact("frames", dataset, seq), "source": str(src.path),
                                "source_files": self.folder_files(dataset, src.path)}

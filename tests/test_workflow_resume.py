@@ -19,7 +19,8 @@ def test_resume_killed_frames_job_without_unlock(tmp_path):
     cfgp = tmp_path / "config.yaml"
     cfgp.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "work" / "v" / "long" / "frames.h5"
-    cmd = [sys.executable, "-m", "snakemake", "--cores", "1", "--configfile", str(cfgp)]
+    # frames.h5 as the target: the default run would go on to the front end (no tracker output)
+    cmd = [sys.executable, "-m", "snakemake", str(out), "--cores", "1", "--configfile", str(cfgp)]
     p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     frames_dir = out.parent
     deadline = time.time() + 120

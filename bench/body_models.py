@@ -102,7 +102,6 @@ def main(argv=None) -> None:
 
     if not args.skip_smplh:
         from body_helpers import random_model_arrays, smplx_model, write_smplh_npz
-
         from slahmr.body.smpl_body import SMPLBody
 
         with tempfile.TemporaryDirectory() as tmp:

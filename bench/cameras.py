@@ -211,7 +211,7 @@ def main(argv=None) -> int:
         if known:
             p["intrins"] = K.tolist()
         digests = []
-        for rep in range(args.repeat):
+        for _rep in range(args.repeat):
             t0, c0 = time.perf_counter(), time.process_time()
             art = estimate_cameras(frames_h5, root / name / "cameras.h5", tracks_h5, "all", p)
             sec, cpu = time.perf_counter() - t0, time.process_time() - c0

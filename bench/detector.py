@@ -40,8 +40,8 @@ def main() -> None:
     args = ap.parse_args()
 
     import numpy as np
-    import pose_models as pm
 
+    import pose_models as pm
     from slahmr.keypoints import detector as det
 
     image = pm.parity_images()[0]
@@ -72,7 +72,7 @@ def main() -> None:
         for name in ("rtmpose_random", "vitpose_random"):
             path, kind = pm.parity_model(name, Path(tmp))
             model = det.load_model(path, kind)
-            print(f"{name}_call_ms_per_box={_ms(lambda: model(image, boxes), args.repeats) / n:.3f}")
+            print(f"{name}_call_ms_per_box={_ms(lambda model=model: model(image, boxes), args.repeats) / n:.3f}")
 
 
 if __name__ == "__main__":

@@ -78,17 +78,17 @@ def main() -> None:
             p.requires_grad_(False)
         # small random weights keep a 100-step rollout finite
         with torch.no_grad():
-            for name, p in model.named_parameters():
+            for p in model.parameters():
                 if p.dim() == 2:
                     p.mul_(0.3)
         z = (0.1 * torch.randn(B, T - 1, 48, generator=gen)).requires_grad_(True)
         x = x0.map(lambda v, _: v.clone().requires_grad_(True))
 
-        def fwd():
+        def fwd(model=model, x=x, z=z):
             with torch.no_grad():
                 model.roll_out(x, z)
 
-        def fwd_bwd(rollout=model.roll_out):
+        def fwd_bwd(rollout=model.roll_out, x=x, z=z):
             r = rollout(x, z)
             loss = motion_prior_nll(z, r.prior_mean, r.prior_var).sum() + r.states.joints.square().sum() + r.contact_logits.sum()
             loss.backward()
@@ -96,11 +96,11 @@ def main() -> None:
         with torch.no_grad():
             seq = cat_states([x0.index(slice(None), None), model.roll_out(x0, z.detach()).states], 1)
 
-        def infer():
+        def infer(model=model, seq=seq):
             with torch.no_grad():
                 model.infer(seq)
 
-        t = best_of({"fast": fwd_bwd, "ref": lambda: fwd_bwd(lambda a, b: roll_out_reference(model, a, b))}, args.repeats)
+        t = best_of({"fast": fwd_bwd, "ref": lambda model=model: fwd_bwd(lambda a, b: roll_out_reference(model, a, b))}, args.repeats)
         t_fb, t_ref = t["fast"], t["ref"]
         base = base or t_fb
         n = sum(p.numel() for p in model.parameters())

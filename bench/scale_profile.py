@@ -101,7 +101,7 @@ def main() -> None:
         v, params = v0.leaves(free)
         t0 = time.perf_counter()
         run = run_lbfgs(
-            params, lambda: scene.evaluate(v, scene.S), weights, a.steps, desc=f"alpha {alpha:.3f}",
+            params, lambda v=v: scene.evaluate(v, scene.S), weights, a.steps, desc=f"alpha {alpha:.3f}",
             lr=p["lbfgs"]["lr"], max_iter=p["lbfgs"]["max_iter"], history_size=p["lbfgs"]["history_size"],
             tolerance_change=p["lbfgs"]["tolerance_change"], after_step=lambda s, t: False,
         )

@@ -71,7 +71,7 @@ class LinearSkeletonModel(BodyModel):
         # sole points: rigid with the ankles, in the rest pose under heel and toe
         lo = float(J[[7, 8, 10, 11], 1].min()) - SOLE_HEIGHT
         soles = []
-        for ankle, foot in ((7, 10), (8, 11)):
+        for ankle in (7, 8):
             for z in (-0.07, 0.12):
                 for dx in (-0.03, 0.03):
                     soles.append([float(J[ankle, 0]) + dx, lo, z])

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
-from body_helpers import random_smpl_body
 
+from body_helpers import random_smpl_body
 from slahmr.body.anny_body import AnnyBody
 from slahmr.body.base import local_rotmats
 from slahmr.body.convention import (

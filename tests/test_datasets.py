@@ -10,8 +10,8 @@ from scipy.spatial.transform import Rotation
 from datafixtures import (
     EGO_C2W_T,
     H,
-    W,
     TruthTrack,
+    W,
     image_names,
     phalp_frames,
     posetrack_annotations,

@@ -7,10 +7,10 @@ import cv2
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ffmpeg_exe
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
+from conftest import ffmpeg_exe
 from slahmr import ArtifactError, InputError
 from slahmr.config import step_params
 from slahmr.evaluation import ChunkEvaluation, EvalParams, GroundTruth, PhasePrediction, evaluate_chunk

@@ -7,9 +7,8 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
-from optim_problem import make_problem, write_chunk_artifacts
-from toy_body import IdentityPosePrior, ToyBody
 
+from optim_problem import make_problem, write_chunk_artifacts
 from slahmr import InputError, artifacts
 from slahmr.body.skeleton import SMPL_JOINTS, SMPL_PARENTS
 from slahmr.datasets.ground_truth import GroundTruth, write_gt_npz
@@ -21,6 +20,7 @@ from slahmr.evaluation.report import write_report
 from slahmr.evaluation.run import evaluate_files
 from slahmr.mocap.bvh import read_bvh
 from slahmr.optim.fit import run_fit
+from toy_body import IdentityPosePrior, ToyBody
 
 PARAMS = {"dtype": "float64", "stage1": {"steps": 5}, "stage2": {"steps": 10, "weights": {"pose_prior": 0.001}}}
 

@@ -191,7 +191,6 @@ def test_fault_output_path_that_is_a_folder_is_an_error(tmp_path, capsys):
 @pytest.fixture
 def track_seq(tmp_path):
     from datafixtures import TruthTrack, image_names, write_frames, write_track_preds_tree
-
     from slahmr.frames import extract_frames
 
     names = image_names(30)
@@ -338,9 +337,9 @@ def test_fault_track_preds_edited_in_place_reruns_tracks(tmp_path):
 
 
 def test_fault_cut_ground_truth_file_is_named(tmp_path):
-    from slahmr.datasets.ground_truth import GroundTruth, read_gt_npz, write_gt_npz
-
     import numpy as np
+
+    from slahmr.datasets.ground_truth import GroundTruth, read_gt_npz, write_gt_npz
 
     gt = GroundTruth(frame_index=np.arange(3), valid=np.ones((1, 3), bool), person_ids=("0",),
                      joints_world=np.zeros((1, 3, 22, 3)), fps=30.0, world="test")

@@ -4,11 +4,10 @@ import numpy as np
 import pytest
 import torch
 
+from optim_problem import make_problem, write_chunk_artifacts
 from slahmr import InputError, artifacts
 from slahmr.optim.fit import run_fit
-from optim_problem import make_problem, write_chunk_artifacts
 from toy_body import IdentityPosePrior
-
 
 PARAMS = {"dtype": "float64", "stage1": {"steps": 5}, "stage2": {"steps": 8, "weights": {"pose_prior": 0.001}}}
 

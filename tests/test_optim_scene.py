@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from body_helpers import random_smpl_body
 
+from body_helpers import random_smpl_body
 from slahmr.body.anny_body import AnnyBody
 from slahmr.body.convention import SMPL_J0, smpl_rest_joints
 from slahmr.body.skeleton import SMPL_JOINTS

@@ -114,7 +114,7 @@ def test_track_sync_gathers_pads_and_scatters():
 # ---- floors ----------------------------------------------------------------------------------
 
 
-def _feet_joints(B, T, heights, g, up=torch.tensor([0.0, -1.0, 0.0], dtype=D)):
+def _feet_joints(B, T, heights, g):
     """Joints whose feet (10, 11) lie on planes y = -h_b (y-down world) with 1 cm noise, spread on the floor."""
     J = torch.zeros(B, T, 22, 3, dtype=D)
     xz = torch.rand(B, T, 2, generator=g, dtype=D) * 6 - 3

@@ -74,7 +74,7 @@ def test_same_interface_for_vposer_and_gmm(gmm_prior):
         assert prior.decode(var).shape == (4, 21, 3) and prior.energy(var).shape == (4,)
         opt = torch.optim.Adam([var], lr=0.05)
 
-        def loss():
+        def loss(prior=prior, var=var):
             return ((prior.decode(var) - target) ** 2).sum() + 0.04 * prior.energy(var).sum()
 
         first = loss().item()

@@ -282,8 +282,8 @@ def test_shipped_priors_load_with_their_records():
 
 
 def test_standardized_training_folds_into_the_plain_model(clips):
-    from slahmr.priors.train import StandardizedHumor, delta_targets
     from slahmr.priors.humor import apply_delta
+    from slahmr.priors.train import StandardizedHumor, delta_targets
 
     tr = build_transitions(clips.clips, dtype=torch.float64)
     # the decoder output that maps x_prev onto x_next really does

@@ -21,7 +21,6 @@ from slahmr.datasets.threedpw import load_sequence_pkl
 from slahmr.pipeline import Plan
 from slahmr.priors._io import torch_load
 
-
 TRUST_ENV = "SLAHMR_TRUST_PICKLES"
 
 

@@ -43,7 +43,7 @@ def test_forward_kinematics_against_a_per_joint_loop():
         # exact gradients (the permutation and the level splits have their own backward)
         Rq = R[:1, :1].clone().requires_grad_()
         rq = rest[:1].clone().requires_grad_()
-        assert torch.autograd.gradcheck(lambda a, c: forward_kinematics(a, c, parents), (Rq, rq))
+        assert torch.autograd.gradcheck(lambda a, c, parents=parents: forward_kinematics(a, c, parents), (Rq, rq))
     parents = sk.SMPL_PARENTS
     R = rotvec_to_rotmat(0.5 * torch.randn(4, 3, 22, 3, generator=g, dtype=torch.float64))
     rest = torch.randn(4, 1, 22, 3, generator=g, dtype=torch.float64)

@@ -12,10 +12,9 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO, SHARED
 from scipy.spatial.transform import Rotation
-from synth_helpers import assert_same_tree
 
+from conftest import REPO, SHARED
 from slahmr import ConfigError, artifacts
 from slahmr.body.convention import SMPL_J0
 from slahmr.cli import main
@@ -38,6 +37,7 @@ from slahmr.synth.render_people import composite, rasterize
 from slahmr.synth.scene import make_scene, render
 from slahmr.synth.spec import CAMERAS, DEMO, SequenceSpec
 from slahmr.synth.trajectories import TRAJECTORIES
+from synth_helpers import assert_same_tree
 
 TINY = SequenceSpec("tiny", frames=10, people=2, camera="follow", width=160, height=120, seed=5,
                     clips=("dataset-2_walk_normal_006", "dataset-2_run_normal_006"))

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from synth_helpers import assert_same_tree
 
 from slahmr import InputError, artifacts
 from slahmr.body.kinematics import forward_kinematics
@@ -21,6 +20,7 @@ from slahmr.synth import skeleton as sk
 from slahmr.synth.cast import SkeletonCast
 from slahmr.synth.demo import generate
 from slahmr.synth.spec import SequenceSpec
+from synth_helpers import assert_same_tree
 
 TINY = SequenceSpec("tinysk", frames=10, people=2, camera="walk", width=160, height=120, seed=3, truth="skeleton",
                     clips=("dataset-2_walk_masculine_006", "dataset-2_run_exhausted_006"))
@@ -186,7 +186,7 @@ def test_keypoints_are_the_skeletons_landmarks(seqs):
     people = _people(seq)
     coco = {n: i for i, n in enumerate(COCO17)}
     checked = 0
-    for p, meta in enumerate(people):
+    for p in range(len(people)):
         for k in range(TINY.frames):
             kp = gt.keypoints2d[p, k]
             xc = gt.joints_world[p, k] @ cams.R_w2c[k].T + cams.t_w2c[k]

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from datafixtures import H, W, TruthTrack, image_names, phalp_frames, write_frames, write_pkl, write_shots, write_track_preds_tree
+from datafixtures import H, TruthTrack, W, image_names, phalp_frames, write_frames, write_pkl, write_shots, write_track_preds_tree
 from slahmr import InputError
 from slahmr.frames import extract_frames
 from slahmr.importers.phalp import crop_camera_to_translation

@@ -68,7 +68,7 @@ def digest_path(path: str | os.PathLike) -> str:
     return h.hexdigest()[:16]
 
 
-def _update_file(h: "hashlib._Hash", f: Path) -> None:
+def _update_file(h: hashlib._Hash, f: Path) -> None:
     with open(f, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)

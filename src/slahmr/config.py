@@ -76,7 +76,7 @@ def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
 def _describe(e: jsonschema.ValidationError) -> str:
     """One line for a schema error: what is wrong and what is allowed (no schema dump)."""
     if e.validator == "additionalProperties" and isinstance(e.instance, Mapping):
-        allowed = sorted((e.schema.get("properties") or {}))
+        allowed = sorted(e.schema.get("properties") or {})
         unknown = sorted(k for k in e.instance if k not in allowed)
         hints = [f"did you mean {m[0]!r} for {k!r}?" for k in unknown if (m := difflib.get_close_matches(str(k), allowed, 1))]
         return (f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "

@@ -91,7 +91,7 @@ def bone_segments(bone_labels: list[str], bone_parents: list[int]) -> list[int]:
     """The SMPL joint whose transform each anny bone follows: its own if driven, else its parent's."""
     driven = {b: _J[j] for j, bones in SMPL_TO_ANNY.items() for b in bones}
     seg: list[int] = []
-    for b, (label, parent) in enumerate(zip(bone_labels, bone_parents)):
+    for label, parent in zip(bone_labels, bone_parents):
         if label in driven:
             seg.append(driven[label])
         elif parent < 0:

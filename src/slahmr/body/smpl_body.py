@@ -264,7 +264,7 @@ class SMPLBody(BodyModel):
         num_betas: int | None = None,
         h36m_regressor: str | Path | None = None,
         dtype: torch.dtype = torch.float32,
-    ) -> "SMPLBody":
+    ) -> SMPLBody:
         path = resolve_model_file(model_path, backend, gender)
         arrays = validate_model_arrays(read_model_file(path), path, backend)
         h36m = read_h36m_regressor(h36m_regressor) if h36m_regressor else None

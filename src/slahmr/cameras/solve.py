@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import default_intrinsics, intrinsics_matrix, rotation_angle
 from . import sfm
 from .assemble import STATUS, fill_frames, merge_models, points_to_first_frame, to_first_frame
 from .checks import HARD_CHECKS, model_checks, relative_rotation_disagreement_deg
-from ..geometry import default_intrinsics, intrinsics_matrix, rotation_angle
 from .rotations import chordal_average, compensated_flow, essential_rotations, homography_rotation
 
 log = logging.getLogger(__name__)

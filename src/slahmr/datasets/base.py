@@ -266,7 +266,7 @@ class Adapter(ABC):
         """The files the ground truth is read from, when the adapter can list them (else [])."""
         return []
 
-    def ground_truth(self, seq: Sequence) -> "GroundTruth | None":
+    def ground_truth(self, seq: Sequence) -> GroundTruth | None:
         """Ground truth for evaluation, or None when the dataset has none."""
         return None
 

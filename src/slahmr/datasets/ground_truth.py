@@ -115,7 +115,7 @@ class GroundTruth:
             )
         return np.asarray(smpl_joints(self.smpl))
 
-    def on_frames(self, source_index: np.ndarray) -> "GroundTruth":
+    def on_frames(self, source_index: np.ndarray) -> GroundTruth:
         """The ground truth re-indexed to extracted frames with these source indices (frames.h5
         ``source_index``). Frames without a GT row get ``valid = False`` and zero values."""
         source_index = np.asarray(source_index, dtype=np.int64)

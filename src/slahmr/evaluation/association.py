@@ -124,7 +124,6 @@ def associate_boxes(
         raise InputError(f"min_iou must be > 0 (IoU 0 is not a match), got {min_iou}")
     pred_ok, gt_ok = np.asarray(pred_ok, bool), np.asarray(gt_ok, bool)
     B, T = pred_ok.shape
-    G = gt_ok.shape[0]
     if gt_ok.shape[1] != T:
         raise InputError(f"predicted tracks have {T} frames, ground truth has {gt_ok.shape[1]}")
     gt_valid = gt_ok if gt_valid is None else np.asarray(gt_valid, bool)

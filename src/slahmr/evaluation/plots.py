@@ -75,7 +75,7 @@ def plot_trajectories(chunks: Sequence[ChunkEvaluation], path: str | os.PathLike
         seen: list[np.ndarray] = []
         labelled: set[str] = set()
 
-        def label(name: str) -> str | None:
+        def label(name: str, labelled: set[str] = labelled) -> str | None:
             if name in labelled:
                 return None
             labelled.add(name)

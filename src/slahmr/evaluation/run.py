@@ -124,7 +124,7 @@ class GenderedSMPL:
         out = []
         for p, gender in enumerate(smpl.genders):
             m = self._model(gender)
-            t = lambda a: torch.as_tensor(np.asarray(a[p]), dtype=torch.float64)  # noqa: E731
+            t = lambda a, p=p: torch.as_tensor(np.asarray(a[p]), dtype=torch.float64)  # noqa: E731
             with torch.no_grad():
                 out.append(getattr(m, fn)(t(smpl.root_orient), t(smpl.pose_body), t(smpl.trans), t(smpl.betas)).numpy())
         return np.stack(out)

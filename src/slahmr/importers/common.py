@@ -103,7 +103,7 @@ def check_finite(where: str, **arrays) -> None:
 MAX_DISTANCE = 1e4  # metres: no tracker sees a person farther away; larger translations are corrupt values
 
 
-def check_translations(det: "Detections") -> None:
+def check_translations(det: Detections) -> None:
     """InputError naming the source file (or frame) of the first implausible camera translation.
 
     A person is in front of the camera (``z > 0``, OpenCV axes) and closer than
@@ -123,7 +123,7 @@ def check_translations(det: "Detections") -> None:
                              + (f" ({int(bad.sum())} detections of this track)" if bad.sum() > 1 else ""))
 
 
-def clamp_confidences(kp: np.ndarray, ids: list[str], log_: "ImportLog") -> np.ndarray:
+def clamp_confidences(kp: np.ndarray, ids: list[str], log_: ImportLog) -> np.ndarray:
     """Keypoint confidences clamped to [0, 1], with a counted warning naming the first example.
 
     Args:

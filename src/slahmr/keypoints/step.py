@@ -11,8 +11,7 @@ import numpy as np
 
 from .. import InputError, artifacts
 from ..config import step_params
-from ..frames import frame_paths
-from ..frames import regular_file
+from ..frames import frame_paths, regular_file
 from ..importers.common import ImportLog, clamp_confidences, threshold_keypoints
 from ..tracks import read_detections, tracker_scale
 from .detector import detect_keypoints, load_model

@@ -90,7 +90,7 @@ class BvhMotion:
     def fps(self) -> float:
         return 1.0 / self.frame_time
 
-    def frames(self, index) -> "BvhMotion":
+    def frames(self, index) -> BvhMotion:
         """A copy with a subset of frames (slice or index array)."""
         return replace(self, values=self.values[index])
 

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from ..body.base import BodyModel
-from ..config import step_params
 from ..body.skeleton import CONTACT_JOINTS, SMPL_JOINTS
+from ..config import step_params
 from .bvh import BvhMotion, fk_local, has_synthetic_first_frame
 from .ik import call_model, fit_shape, rest_joints, solve_ik
 from .resample import resample_linear, resample_positions, resample_rotations, snap_fps

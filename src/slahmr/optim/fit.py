@@ -15,6 +15,7 @@ import torch
 
 from .. import InputError, artifacts
 from ..config import step_params
+from .ground import Ground, ground_from_cameras, ground_summary
 from .io import (
     fitted_stature,
     stage3_attrs,
@@ -24,7 +25,6 @@ from .io import (
     state_from_artifact,
     write_stage,
 )
-from .ground import Ground, ground_from_cameras, ground_summary
 from .scene import load_chunk
 from .stages import StageGround, fit_stage1, fit_stage2, initial_state, world_joints
 

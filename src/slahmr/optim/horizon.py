@@ -44,7 +44,7 @@ class HorizonSchedule:
     log: list[tuple[int, int, str]] = field(default_factory=list)  # (step, horizon, event)
 
     @classmethod
-    def from_config(cls, length: int, cfg: Mapping[str, Any]) -> "HorizonSchedule":
+    def from_config(cls, length: int, cfg: Mapping[str, Any]) -> HorizonSchedule:
         """From a ``schedule`` config section; ``chunk_size: null`` is the whole length from the first step."""
         keys = ("chunk_size", "init_steps", "chunk_steps", "max_chunk_steps", "min_chunk_steps", "small_change", "neg_change")
         kw = {k: cfg[k] for k in keys if k in cfg}

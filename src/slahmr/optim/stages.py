@@ -60,7 +60,7 @@ class FitState:
     def alpha(self) -> float:
         return float(self.log_alpha.exp())
 
-    def detached(self) -> "FitState":
+    def detached(self) -> FitState:
         d = {k: getattr(self, k).detach().clone() for k in ("root_orient", "trans", "pose_z", "pose_body", "shape", "log_alpha")}
         return FitState(**d, run=self.run)
 

@@ -34,7 +34,7 @@ class TrackSync:
     T: int
 
     @classmethod
-    def from_mask(cls, mask: Tensor) -> "TrackSync":
+    def from_mask(cls, mask: Tensor) -> TrackSync:
         """From the (B,T) interval mask; each track's interval must be one non-empty run."""
         B, T = mask.shape
         start, length = [], []

@@ -256,7 +256,7 @@ def fit_gmm(
     resp[np.arange(X.shape[0]), labels] = 1.0
     weights, means, covs = _m_step(X, resp, reg_covar)
     ll, converged, it = -np.inf, False, 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the last `it` is the iteration count reported after the loop)
         new_ll, log_resp = _e_step(X, weights, means, covs)
         weights, means, covs = _m_step(X, np.exp(log_resp), reg_covar)
         if abs(new_ll - ll) < tol:

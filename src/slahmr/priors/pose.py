@@ -47,7 +47,7 @@ class PosePrior(nn.Module, ABC):
     kind: str = "base"
     dim: int
 
-    def train(self, mode: bool = True) -> "PosePrior":
+    def train(self, mode: bool = True) -> PosePrior:
         """Always eval mode (VPoser's batch norms must use their running statistics)."""
         return super().train(False)
 
@@ -171,7 +171,7 @@ def fit_pose_gmm(
         "reg_covar": reg_covar,
         "seed": seed,
         "fit": info,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         **dict(meta or {}),
     }
     return GMMPosePrior(gmm, m, L, record)

@@ -71,11 +71,11 @@ class MotionState(NamedTuple):
     def batch_shape(self) -> torch.Size:
         return self.trans.shape[:-1]
 
-    def map(self, fn) -> "MotionState":
+    def map(self, fn) -> MotionState:
         """Apply ``fn(tensor, event_ndim)`` to every field (e.g. indexing the batch dims)."""
         return MotionState(*(fn(v, len(_EVENT_SHAPES[k])) for k, v in self._asdict().items()))
 
-    def index(self, *idx) -> "MotionState":
+    def index(self, *idx) -> MotionState:
         """Index the batch dimensions, e.g. ``s.index(slice(None), 0)`` is frame 0 of (B, T)."""
         return self.map(lambda v, _: v[idx])
 

@@ -149,7 +149,7 @@ class StandardizedHumor(HumorModel):
             self.register_buffer(k, stats[k].float().clone())
 
     @classmethod
-    def from_transitions(cls, data: Transitions, **arch: Any) -> "StandardizedHumor":
+    def from_transitions(cls, data: Transitions, **arch: Any) -> StandardizedHumor:
         # inputs: at most x100 (folding multiplies first-layer weights by 1/std: float32 rounding)
         pm, ps = _mean_std(data.prev, 0.01)
         nm, ns = _mean_std(data.next, 0.01)

@@ -167,7 +167,7 @@ def place_people(spec: SequenceSpec, cast, rng: np.random.Generator, cams: tuple
     for i in range(spec.people):
         given = spec.clips[i] if i < len(spec.clips) else None
         best: _Candidate | None = None
-        for attempt in range(tries):
+        for _attempt in range(tries):
             draw = cast.draw(rng)
             start = -int(rng.integers(0, int(2 * fps) + 1))
             clips = _choose_clips(rng, T - start, given, cast)

@@ -114,7 +114,7 @@ class Motion:
     def __len__(self) -> int:
         return len(self.trans)
 
-    def take(self, idx: np.ndarray) -> "Motion":
+    def take(self, idx: np.ndarray) -> Motion:
         return Motion(self.root_orient[idx], self.pose_body[idx], self.trans[idx])
 
 

@@ -83,7 +83,7 @@ def load_clips(stores: Sequence[str | Path], patterns: Sequence[str] = ("*",), m
             c = store.clip(name)
             if len(c["trans"]) < min_frames:
                 continue
-            t = lambda k: torch.as_tensor(np.asarray(c[k]), dtype=torch.float64)  # noqa: E731
+            t = lambda k, c=c: torch.as_tensor(np.asarray(c[k]), dtype=torch.float64)  # noqa: E731
             out.append(Clip(name, t("root_orient"), t("pose_body"), t("trans"), t("shape")))
     return sorted(out, key=lambda c: c.name)
 

@@ -69,7 +69,7 @@ class Texture:
     levels: tuple[np.ndarray, ...]
 
     @classmethod
-    def from_image(cls, image: np.ndarray) -> "Texture":
+    def from_image(cls, image: np.ndarray) -> Texture:
         """Build the pyramid (Gaussian ``pyrDown``) down to a few pixels. ``image`` (H,W,3) uint8 RGB."""
         image = np.ascontiguousarray(image, dtype=np.uint8)
         if image.ndim != 3 or image.shape[2] != 3:

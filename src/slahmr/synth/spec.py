@@ -70,7 +70,7 @@ class SequenceSpec:
                 raise ConfigError(f"synthetic sequence {self.name!r}: {msg}")
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], where: str = "synthetic sequence") -> "SequenceSpec":
+    def from_dict(cls, d: Mapping[str, Any], where: str = "synthetic sequence") -> SequenceSpec:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:

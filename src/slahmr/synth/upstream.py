@@ -66,7 +66,7 @@ class UpstreamNoise:
     kp_px: float = 2.0
     kp_dropout: float = 0.05
 
-    def scaled(self, s: float) -> "UpstreamNoise":
+    def scaled(self, s: float) -> UpstreamNoise:
         """Every level times ``s`` (0 = a perfect tracker and detector, 1 = the defaults)."""
         return UpstreamNoise(**{k: v * float(s) for k, v in asdict(self).items()})
 

@@ -31,7 +31,7 @@ def train(stores, out: Path, arch: str, params: dict, seed: int) -> subprocess.P
     w, d, dd = (int(x) for x in arch.split("x"))
     p = {**params, "width": w, "depth": d, "decoder_depth": dd}
     out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "slahmr.cli", "train-prior", *stores, "--out", str(out), "--params", json.dumps(p), "--seed", str(seed), "--threads", "1"]
+    cmd = [sys.executable, "-m", "slahmr.cli", "train-prior", *stores, str(out), "--params", json.dumps(p), "--seed", str(seed), "--threads", "1"]
     log = open(out / "train.log", "w")
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "OMP_NUM_THREADS": "1"})
 

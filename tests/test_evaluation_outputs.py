@@ -379,8 +379,8 @@ def test_report_command(evaluation, tmp_path, capsys):
 
     ev, _ = evaluation
     p = ev.save(tmp_path / "work" / "evaluate.h5")
-    assert main(["report", str(p), "--out", str(tmp_path / "results"), "--no-plots"]) == 0
+    assert main(["report", str(p), str(tmp_path / "results"), "--no-plots"]) == 0
     assert "synthetic: 3 files" in capsys.readouterr().out
     assert (tmp_path / "results" / "synthetic" / "metrics.md").is_file()
-    assert main(["report", str(tmp_path / "missing.h5"), "--out", str(tmp_path / "r")]) == 1
+    assert main(["report", str(tmp_path / "missing.h5"), str(tmp_path / "r")]) == 1
     assert "missing.h5" in capsys.readouterr().err

@@ -101,12 +101,13 @@ def test_cli_fit_stage3_loads_the_configured_priors(tmp_path, capsys):
     fit_pose_gmm(poses, n_components=2, seed=0).save(tmp_path / "pose.npz", meta)
     priors = json.dumps({"motion": str(tmp_path / "motion.pt"), "init_gmm": str(tmp_path / "init.npz"), "pose": str(tmp_path / "pose.npz")})
     params = json.dumps({"stage1": {"steps": 2}, "stage2": {"steps": 2}, "stage3": {"max_steps": 2, "max_iter": 2}})
-    common = [f"--{k}={v}" for k, v in paths.items()] + ["--priors", priors, "--params", params]
+    inputs = [str(paths[k]) for k in ("frames", "tracks", "keypoints", "cameras")]
+    common = ["--priors", priors, "--params", params, "--threads", "1"]
     n = torch.get_num_threads()
     try:
-        assert main(["fit", "--stage", "1", "--out", str(tmp_path / "stage1.h5"), *common]) == 0
-        assert main(["fit", "--stage", "2", "--out", str(tmp_path / "stage2.h5"), "--init", str(tmp_path / "stage1.h5"), *common]) == 0
-        assert main(["fit", "--stage", "3", "--out", str(tmp_path / "stage3.h5"), "--init", str(tmp_path / "stage2.h5"), *common]) == 0
+        assert main(["fit", *inputs, str(tmp_path / "stage1.h5"), "--stage", "1", *common]) == 0
+        assert main(["fit", *inputs, str(tmp_path / "stage2.h5"), "--stage", "2", "--init", str(tmp_path / "stage1.h5"), *common]) == 0
+        assert main(["fit", *inputs, str(tmp_path / "stage3.h5"), "--stage", "3", "--init", str(tmp_path / "stage2.h5"), *common]) == 0
     finally:
         torch.set_num_threads(n)
     out = capsys.readouterr().out

@@ -190,7 +190,7 @@ def test_tiny_training_decreases_the_loss_and_is_deterministic(clips):
 
 def test_train_prior_command_writes_the_priors_with_their_records(store, tmp_path, capsys):
     out = tmp_path / "priors"
-    rc = main(["train-prior", str(store), "--out", str(out), "--params", json.dumps(TINY), "--seed", "3"])
+    rc = main(["train-prior", str(store), str(out), "--params", json.dumps(TINY), "--seed", "3"])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "one_step_joints_mm=" in text and "pose_energy_val_median=" in text

@@ -88,7 +88,7 @@ def test_store_writer_round_trip_and_checks(tmp_path):
         f.write_text(_bvh_text(m))
         files.append(f)
     out = tmp_path / "s.h5"
-    assert main(["synth", "skeletons", str(out), *map(str, files), "--neutral", f"{files[0].stem}:1"]) == 0
+    assert main(["synth", "skeletons", *map(str, files), str(out), "--neutral", f"{files[0].stem}:1"]) == 0
     again = sk.load_skeletons(str(out))
     assert again.neutral == (files[0].stem, 1) and again.source.unit_m == 0.01
     for f in files:

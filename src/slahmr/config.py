@@ -184,20 +184,31 @@ def _deep_merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict:
     return out
 
 
-def parse_params_arg(text: str | None) -> dict:
-    """``--params`` value: inline JSON, or ``@path`` to a JSON/YAML file."""
+PARAMS_FILE_SUFFIXES = (".json", ".yaml", ".yml")
+JSON_OPTION = "inline JSON, or a JSON/YAML file (@path, or a path ending in .json/.yaml/.yml)"  # the help of every JSON option
+
+
+def parse_params_arg(text: str | None, option: str = "--params") -> dict:
+    """The value of a JSON option of the CLI (``--params``, ``--body``, ``--priors``, ``--spec``...):
+    an inline JSON object, or a JSON/YAML file given as ``@path`` or as a path ending in
+    .json/.yaml/.yml. ``option`` names the option in error messages."""
     if not text:
         return {}
-    if text.startswith("@"):
-        p = Path(text[1:])
+    path = Path(text[1:]) if text.startswith("@") else Path(text) if text.lower().endswith(PARAMS_FILE_SUFFIXES) else None
+    if path is not None:
         try:
-            return yaml.safe_load(p.read_text()) or {}
+            out = yaml.safe_load(path.read_text()) or {}  # YAML reads JSON too
         except FileNotFoundError:
-            raise ConfigError(f"{p}: params file not found") from None
-    try:
-        out = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"--params is not valid JSON: {e}") from None
+            raise ConfigError(f"{option}: {path}: file not found") from None
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{option}: {path} is not valid JSON/YAML: {e}") from None
+        where = f"{option}: {path}"
+    else:
+        try:
+            out = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"{option} is not valid JSON: {e}") from None
+        where = option
     if not isinstance(out, dict):
-        raise ConfigError("--params must be a JSON object")
+        raise ConfigError(f"{where} must be a JSON object (a mapping), got {type(out).__name__}")
     return out

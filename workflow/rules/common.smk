@@ -164,9 +164,9 @@ def evaluate_params(wildcards):
 
 
 def stage_args(wildcards):
-    """``--stage1 <path> --stage2 ...`` of the chunk's stage artifacts, shell-quoted."""
+    """``--stage2 <path> --stage3 ...`` of the chunk's later stage artifacts, shell-quoted (stage 1's is an input of its own)."""
     arts = PLAN.stage_artifacts(wildcards.dataset, wildcards.seq, wildcards.chunk)
-    return " ".join(f"--{k} {shlex.quote(v)}" for k, v in arts.items())
+    return " ".join(f"--{k} {shlex.quote(v)}" for k, v in arts.items() if k != "stage1")
 
 
 def evaluate_inputs(wildcards):

@@ -20,6 +20,6 @@ rule evaluate:
     conda:
         ENV
     shell:
-        "slahmr evaluate --dataset-spec {params.spec:q} --seq {wildcards.seq:q} --chunk {wildcards.chunk:q} "
-        "--frames {input.frames:q} --keypoints {input.keypoints:q} {params.stages} --out {output:q} "
+        "slahmr evaluate {input.frames:q} {input.keypoints:q} {input.stage1:q} {output:q} {params.stages} "
+        "--dataset-spec {params.spec:q} --seq {wildcards.seq:q} --chunk {wildcards.chunk:q} "
         "--params {params.step:q} --body {params.body:q} 2> {log:q}"

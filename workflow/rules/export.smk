@@ -20,7 +20,7 @@ rule export:
     conda:
         ENV
     shell:
-        'slahmr export --frames {input.frames:q} {params.stages} --out-dir "$(dirname {output.main:q})" '
+        'slahmr export {input.frames:q} {input.stage1:q} "$(dirname {output.main:q})" {params.stages} '
         "--body {params.body:q} --outputs npz bvh camera video 2> {log:q}"
 
 
@@ -44,5 +44,5 @@ rule export_glb:
     conda:
         ENV
     shell:
-        'slahmr export --frames {input.frames:q} {params.stages} --out-dir "$(dirname {output:q})" '
+        'slahmr export {input.frames:q} {input.stage1:q} "$(dirname {output:q})" {params.stages} '
         "--body {params.body:q} --outputs glb 2> {log:q}"

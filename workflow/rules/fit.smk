@@ -35,6 +35,6 @@ for _stage in FIT_STAGES:
         conda:
             ENV
         shell:
-            "slahmr fit --stage {params.stage} --frames {input.frames:q} --tracks {input.tracks:q} --keypoints {input.keypoints:q} "
-            "--cameras {input.cameras:q} {params.init} --out {output:q} --params {params.fit:q} --body {params.body:q} "
-            "--priors {params.priors:q} --seed {params.seed} 2> {log:q}"
+            "slahmr fit {input.frames:q} {input.tracks:q} {input.keypoints:q} {input.cameras:q} {output:q} --stage {params.stage} "
+            "{params.init} --params {params.fit:q} --body {params.body:q} --priors {params.priors:q} --seed {params.seed} "
+            "--threads {threads} 2> {log:q}"

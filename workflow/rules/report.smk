@@ -16,4 +16,4 @@ rule report:
     conda:
         ENV
     shell:
-        'slahmr report {input:q} --out "$(dirname "$(dirname {output.md:q})")" 2> {log:q}'
+        'slahmr report {input:q} "$(dirname "$(dirname {output.md:q})")" 2> {log:q}'

@@ -22,4 +22,4 @@ rule train_prior:
     conda:
         ENV
     shell:
-        "slahmr train-prior {input.stores:q} --out $(dirname {output.motion:q}) --params {params.step:q} --seed {params.seed} --threads {threads} > {log:q} 2>&1"
+        "slahmr train-prior {input.stores:q} $(dirname {output.motion:q}) --params {params.step:q} --seed {params.seed} --threads {threads} > {log:q} 2>&1"

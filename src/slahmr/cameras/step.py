@@ -21,7 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .. import ConfigError, InputError, artifacts
-from ..config import step_params
+from ..config import JSON_OPTION, parse_params_arg, step_params
 from ..frames import frame_paths
 from ..geometry import default_intrinsics
 from .assemble import STATUS, to_first_frame
@@ -244,13 +244,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", choices=("sfm", "droid", "gt", "static"), help="camera source (default: steps.cameras.method)")
     parser.add_argument("--source", help="camera file for --method droid|gt (cameras.npz, cameras_gt.npz, *_pv.txt)")
     parser.add_argument("--intrins", help="known intrinsics fx,fy,cx,cy in pixels of the extracted frames")
-    parser.add_argument("--params", help="steps.cameras parameters as JSON, or @file.yaml")
+    parser.add_argument("--params", help=f"steps.cameras parameters: {JSON_OPTION}")
     parser.add_argument("--work-dir", help="COLMAP work folder to use and keep (default: temporary)")
 
 
 def run(args) -> int:
-    from ..config import parse_params_arg
-
     p = parse_params_arg(args.params)
     if args.method:
         p["method"] = args.method

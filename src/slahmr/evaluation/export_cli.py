@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from .. import InputError, artifacts
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 from ..frames import frame_paths
 from .export import WORLD, make_world_results, shape_key, write_world_results
 from .gltf import ZUP_TO_GLTF, CameraTrack, MeshTrack, write_glb
@@ -270,12 +270,12 @@ def export_chunk(
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--frames", required=True, help="frames.h5")
-    ap.add_argument("--stage1", required=True, help="stage1.h5")
+    ap.add_argument("frames", help="frames.h5 of the sequence")
+    ap.add_argument("stage1", help="stage1.h5 of the chunk")
+    ap.add_argument("out_dir", metavar="out-dir", help="output folder, results/<dataset>/<seq>/<chunk>")
     ap.add_argument("--stage2", help="stage2.h5 (if the chunk ran stage 2)")
     ap.add_argument("--stage3", help="stage3.h5 (if the chunk ran stage 3)")
-    ap.add_argument("--out-dir", required=True, help="results/<dataset>/<seq>/<chunk>")
-    ap.add_argument("--body", help="the body section as JSON (or @file)")
+    ap.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
     ap.add_argument(
         "--outputs", nargs="+", choices=OUTPUTS, default=list(DEFAULT_OUTPUTS),
         help=f"what to write (default: {' '.join(DEFAULT_OUTPUTS)}; glb: scene.glb with the people's meshes, docs/outputs.md)",
@@ -286,7 +286,7 @@ def add_arguments(ap) -> None:
 def run(args) -> int:
     paths = export_chunk(
         {"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3}, args.frames, args.out_dir,
-        body_cfg=parse_params_arg(args.body), outputs=args.outputs, glb_every=args.glb_every,
+        body_cfg=parse_params_arg(args.body, "--body"), outputs=args.outputs, glb_every=args.glb_every,
     )
     for p in paths:
         print(p)

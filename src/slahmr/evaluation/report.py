@@ -65,7 +65,7 @@ def write_report(
 
 def add_arguments(p) -> None:
     p.add_argument("evaluations", nargs="+", help="evaluate artifacts (evaluate.h5), any number of datasets")
-    p.add_argument("--out", required=True, help="results folder; writes <out>/<dataset>/metrics.md etc.")
+    p.add_argument("out", help="output results folder; writes <out>/<dataset>/metrics.md etc.")
     p.add_argument("--no-plots", action="store_true", help="tables only")
 
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .. import InputError, artifacts
-from ..config import parse_params_arg, section_params, step_params
+from ..config import JSON_OPTION, parse_params_arg, section_params, step_params
 from .evaluate import ChunkEvaluation, EvalParams, GroundTruth, PhasePrediction, evaluate_chunk
 from .joints import eval14_from_smpl22, resolve_protocol
 from .phases import available_phases, read_phase, read_stages
@@ -187,24 +187,24 @@ def evaluate_files(
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--dataset-spec", required=True, help="the dataset's config entry as JSON (or @file)")
-    ap.add_argument("--seq", required=True)
-    ap.add_argument("--chunk", required=True)
-    ap.add_argument("--frames", required=True, help="frames.h5")
-    ap.add_argument("--keypoints", required=True, help="keypoints.h5")
-    ap.add_argument("--stage1", required=True)
-    ap.add_argument("--stage2")
-    ap.add_argument("--stage3")
-    ap.add_argument("--out", required=True, help="evaluate.h5")
-    ap.add_argument("--params", help="steps.evaluate as JSON (or @file)")
-    ap.add_argument("--body", help="the body section as JSON (or @file)")
+    ap.add_argument("frames", help="frames.h5 of the sequence")
+    ap.add_argument("keypoints", help="keypoints.h5 of the sequence")
+    ap.add_argument("stage1", help="stage1.h5 of the chunk")
+    ap.add_argument("out", help="output evaluate.h5")
+    ap.add_argument("--stage2", help="stage2.h5 (if the chunk ran stage 2)")
+    ap.add_argument("--stage3", help="stage3.h5 (if the chunk ran stage 3)")
+    ap.add_argument("--dataset-spec", required=True, help=f"the dataset's configuration entry (name, kind, root...): {JSON_OPTION}")
+    ap.add_argument("--seq", required=True, help="sequence name (its ground truth is looked up in the dataset)")
+    ap.add_argument("--chunk", required=True, help="chunk name: all | <start>-<end> | shot-<k>")
+    ap.add_argument("--params", help=f"steps.evaluate parameters: {JSON_OPTION}")
+    ap.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
 
 
 def run(args) -> int:
     ev = evaluate_files(
-        dataset_spec=parse_params_arg(args.dataset_spec), seq=args.seq, chunk=args.chunk, frames=args.frames,
+        dataset_spec=parse_params_arg(args.dataset_spec, "--dataset-spec"), seq=args.seq, chunk=args.chunk, frames=args.frames,
         keypoints=args.keypoints, stages={"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3},
-        out=args.out, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body),
+        out=args.out, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body, "--body"),
     )
     for r in ev.rows:
         print(f"{r['phase']}: W-MPJPE={r.get('w_mpjpe_mm', float('nan')):.1f} WA-MPJPE={r.get('wa_mpjpe_mm', float('nan')):.1f} "

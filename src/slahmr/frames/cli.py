@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 from .step import extract_frames
 
 
@@ -10,7 +10,7 @@ def add_arguments(p) -> None:
     p.add_argument("source", help="video file or image folder")
     p.add_argument("out", help="output frames.h5")
     p.add_argument("--frames-dir", help="folder for the image files (default: 'frames' beside OUT)")
-    p.add_argument("--params", help="steps.frames parameters as JSON, or @file.yaml")
+    p.add_argument("--params", help=f"steps.frames parameters: {JSON_OPTION}")
     p.add_argument("--fps", type=float, help="target frame rate (default: keep the source rate)")
     p.add_argument("--start", help="first frame: 0-based index or '<seconds>s'")
     p.add_argument("--end", help="end (exclusive): 0-based index or '<seconds>s'")

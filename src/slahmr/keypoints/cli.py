@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 from .step import import_keypoints
 
 
@@ -10,7 +10,7 @@ def add_arguments(p) -> None:
     p.add_argument("tracks", help="tracks.h5 of the sequence")
     p.add_argument("frames", help="frames.h5 of the sequence")
     p.add_argument("out", help="output keypoints.h5")
-    p.add_argument("--params", help="steps.keypoints parameters as JSON, or @file.yaml")
+    p.add_argument("--params", help=f"steps.keypoints parameters: {JSON_OPTION}")
     p.add_argument("--source", choices=["auto", "vitpose_pkl", "track_preds_json", "openpose_json", "posetrack", "onnx", "rtmlib"],
                    help="keypoint source (onnx: run the detector model; rtmlib is an alias of onnx)")
     p.add_argument("--path", help="keypoint file or folder (default: the tracks' source)")

@@ -9,7 +9,7 @@ import time
 from typing import Any
 
 from .. import ConfigError
-from ..config import parse_params_arg, step_params
+from ..config import JSON_OPTION, parse_params_arg, step_params
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +25,7 @@ def body_spec(text: str | None) -> dict[str, Any] | str:
         return text
     if text in ("anny", "smplh", "smpl"):
         return {"backend": text}
-    return parse_params_arg(text)
+    return parse_params_arg(text, "--body")
 
 
 def load_body_model(spec: dict[str, Any] | str):
@@ -47,8 +47,8 @@ def add_arguments(p) -> None:
     imp = sub.add_parser("import", help="retarget BVH files / folders or AMASS .npz to the body model -> a clip store")
     imp.add_argument("sources", nargs="+", help="BVH files, folders of them (searched recursively), or AMASS .npz files")
     imp.add_argument("out", help="the clip store to write (.h5)")
-    imp.add_argument("--params", help="steps.mocap parameters: inline JSON or @file (JSON/YAML)")
-    imp.add_argument("--body", help="the body model: a backend name, a `body:` section as JSON or @file, or module:Class (default: anny)")
+    imp.add_argument("--params", help=f"steps.mocap parameters: {JSON_OPTION}")
+    imp.add_argument("--body", help=f"the body model: a backend name, module:Class, or a `body:` section as {JSON_OPTION} (default: anny)")
     imp.add_argument("--source-body", help="the body model that computes AMASS joints, same forms as --body (SMPL-H: a smplh section)")
     imp.add_argument("--joint-map", help="YAML joint map for a skeleton that is not built in (docs/mocap.md)")
     imp.add_argument("--limit", type=int, help="only the first N files (a quick check)")

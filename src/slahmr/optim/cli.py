@@ -2,29 +2,33 @@
 
 from __future__ import annotations
 
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 from . import fit as _fit  # (not `run_fit` itself: the CLI would take it for the command)
 
 
 def add_arguments(p) -> None:
+    p.add_argument("frames", help="frames.h5 of the sequence")
+    p.add_argument("tracks", help="tracks.h5 of the sequence")
+    p.add_argument("keypoints", help="keypoints.h5 of the sequence")
+    p.add_argument("cameras", help="cameras.h5 of the chunk")
+    p.add_argument("out", help="output stage<N>.h5")
     p.add_argument("--stage", type=int, required=True, choices=(1, 2, 3), help="stage to run")
-    p.add_argument("--frames", required=True, help="frames.h5 of the sequence")
-    p.add_argument("--tracks", required=True, help="tracks.h5 of the sequence")
-    p.add_argument("--keypoints", required=True, help="keypoints.h5 of the sequence")
-    p.add_argument("--cameras", required=True, help="cameras.h5 of the chunk")
     p.add_argument("--init", help="previous stage's artifact (stage 2: stage1.h5, stage 3: stage2.h5)")
-    p.add_argument("--out", required=True, help="output stage<N>.h5")
-    p.add_argument("--params", help="steps.fit parameters as JSON, or @file")
-    p.add_argument("--body", help="the config's body section as JSON, or @file")
-    p.add_argument("--priors", help="the config's priors section as JSON, or @file")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--params", help=f"steps.fit parameters: {JSON_OPTION}")
+    p.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
+    p.add_argument("--priors", help=f"the configuration's priors section: {JSON_OPTION}")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0; the workflow passes the configuration's seed)")
+    p.add_argument("--threads", type=int, help="torch threads (default: steps.fit.threads of --params; the workflow passes the rule's threads)")
 
 
 def run(args) -> int:
+    params = parse_params_arg(args.params)
+    if args.threads is not None:
+        params["threads"] = args.threads
     art = _fit.run_fit(
         args.stage, args.frames, args.tracks, args.keypoints, args.cameras, args.out,
-        init=args.init, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body),
-        priors_cfg=parse_params_arg(args.priors), seed=args.seed,
+        init=args.init, params=params, body_cfg=parse_params_arg(args.body, "--body"),
+        priors_cfg=parse_params_arg(args.priors, "--priors"), seed=args.seed,
     )
     a = art.attrs
     extra = ""

@@ -35,6 +35,7 @@ import logging
 import math
 import os
 import re
+import shlex
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -48,6 +49,7 @@ from torch import Tensor
 from .. import InputError, __version__
 from ..body.kinematics import forward_kinematics
 from ..body.skeleton import CONTACT_JOINTS, NUM_JOINTS, SMPL_PARENTS
+from ..config import JSON_OPTION, parse_params_arg, step_params
 from ..geometry import angle_between
 from .data import (
     Clip,
@@ -668,21 +670,23 @@ def plot_training_curve(history: Sequence[Mapping[str, Any]], path: str | Path, 
 
 
 def add_arguments(p) -> None:
-    p.add_argument("stores", nargs="+", help="clip stores written by `slahmr mocap import` (.h5)")
-    p.add_argument("--out", required=True, help="output folder: motion_prior.pt, init_state_gmm.npz, pose_gmm.npz, training_curve.png, training.json")
-    p.add_argument("--params", help="steps.train_prior parameters: inline JSON or @file (JSON/YAML)")
+    p.add_argument("stores", nargs="+", metavar="stores... out",
+                   help="clip stores written by `slahmr mocap import` (.h5), then the output folder "
+                        "(motion_prior.pt, init_state_gmm.npz, pose_gmm.npz, training_curve.png, training.json)")
+    p.add_argument("--out", help="the output folder given as an option instead (the spelling the shipped priors' training_command records)")
+    p.add_argument("--params", help=f"steps.train_prior parameters: {JSON_OPTION}")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on 2 cores, docs/benchmarks.md)")
 
 
 def run(args) -> int:
-    import shlex
-
-    from ..config import parse_params_arg, step_params
-
+    if args.out is None:  # the last positional is the output folder (not a positional of its own: the older --out spelling still works)
+        if len(args.stores) < 2:
+            raise InputError("slahmr train-prior: expected one or more clip stores, then the output folder")
+        args.stores, args.out = args.stores[:-1], args.stores[-1]
     torch.set_num_threads(max(1, args.threads))
     params = step_params("train_prior", parse_params_arg(args.params))
-    words = [*args.stores, "--out", args.out] + (["--params", args.params] if args.params else []) + ["--seed", str(args.seed), "--threads", str(args.threads)]
+    words = [*args.stores, args.out] + (["--params", args.params] if args.params else []) + ["--seed", str(args.seed), "--threads", str(args.threads)]
     command = "slahmr train-prior " + " ".join(shlex.quote(str(w)) for w in words)
 
     def report(rec: dict[str, Any]) -> None:

@@ -7,7 +7,7 @@ import logging
 from pathlib import Path
 
 from .. import ConfigError
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 
 log = logging.getLogger(__name__)
 
@@ -23,26 +23,26 @@ def add_arguments(p) -> None:
     sub = p.add_subparsers(dest="action", required=True, metavar="{generate,demo,preview,skeletons}")
     g = sub.add_parser("generate", help="render one sequence into a generic-layout folder (frames, track_preds, gt.npz, ...)")
     g.add_argument("out", help="the sequence folder to write (its name is the sequence name unless --name)")
-    g.add_argument("--spec", help="the sequence as JSON or @file (keys of docs/synth.md); options below override it")
+    g.add_argument("--spec", help=f"the sequence (keys of docs/synth.md) as {JSON_OPTION}; options below override it")
     g.add_argument("--preset", help="start from a preset sequence: <preset>/<name>, e.g. demo/cross2")
     g.add_argument("--name", help="sequence name (default: the folder name)")
     for k, typ in OPTIONS.items():
         g.add_argument(f"--{k.replace('_', '-')}", dest=k, type=typ, help=f"SequenceSpec.{k}")
-    g.add_argument("--camera-options", help="keyword arguments of the camera trajectory as JSON, e.g. '{\"path\": \"groundtruth.txt\"}' for tum")
+    g.add_argument("--camera-options", help=f"keyword arguments of the camera trajectory, e.g. '{{\"path\": \"groundtruth.txt\"}}' for tum: {JSON_OPTION}")
     g.add_argument("--clips", help="comma-separated clip per person (see docs/synth.md); default drawn at random")
     g.add_argument("--overwrite", action="store_true", help="replace an existing non-empty folder")
     d = sub.add_parser("demo", help="render every sequence of a preset (default: the built-in demo) under ROOT/<name>/")
     d.add_argument("root", help="dataset folder")
     d.add_argument("--preset", default="demo", help="preset name (default demo)")
-    d.add_argument("--overrides", help="SequenceSpec fields applied to every sequence, JSON or @file (e.g. '{\"frames\": 30}')")
-    d.add_argument("--overwrite", action="store_true")
+    d.add_argument("--overrides", help=f"SequenceSpec fields applied to every sequence (e.g. '{{\"frames\": 30}}'): {JSON_OPTION}")
+    d.add_argument("--overwrite", action="store_true", help="replace existing non-empty sequence folders")
     v = sub.add_parser("preview", help="PNG of one frame with the ground-truth keypoints and boxes and the detections drawn over it")
     v.add_argument("seq_dir", help="a generic-layout sequence folder (e.g. work/synth/demo/walk1)")
     v.add_argument("frame", type=int, help="frame index, 0-based (negative counts from the end)")
     v.add_argument("out", help="output picture (.png or .jpg)")
     k = sub.add_parser("skeletons", help="write a skeleton store (the BVH clips of truth: skeleton) from BVH files of one skeleton")
-    k.add_argument("out", help="the store to write (.h5, schema synth_skeletons)")
     k.add_argument("bvh", nargs="+", help="BVH files (one skeleton; a known joint map, e.g. Bandai-Namco)")
+    k.add_argument("out", help="the store to write (.h5, schema synth_skeletons)")
     k.add_argument("--neutral", required=True, help="CLIP:FRAME where the performer stands still, upright, looking ahead")
 
 
@@ -65,12 +65,12 @@ def spec_from_args(args):
     from .spec import SequenceSpec
 
     base = _preset_spec(args.preset).to_dict() if args.preset else {}
-    base.update(parse_params_arg(args.spec))
+    base.update(parse_params_arg(args.spec, "--spec"))
     for k in OPTIONS:
         if getattr(args, k) is not None:
             base[k] = getattr(args, k)
     if args.camera_options:
-        base["camera_options"] = parse_params_arg(args.camera_options)
+        base["camera_options"] = parse_params_arg(args.camera_options, "--camera-options")
     if args.clips:
         base["clips"] = [c.strip() for c in args.clips.split(",") if c.strip()]
     base["name"] = args.name or base.get("name") or Path(args.out).name
@@ -91,7 +91,7 @@ def _run_demo(args) -> int:
 
     if args.preset not in PRESETS:
         raise ConfigError(f"--preset {args.preset!r}: known presets {sorted(PRESETS)}")
-    over = parse_params_arg(args.overrides)
+    over = parse_params_arg(args.overrides, "--overrides")
     for s in PRESETS[args.preset]:
         spec = SequenceSpec.from_dict({**s.to_dict(), **over}, where=f"preset {args.preset}/{s.name}")
         print(json.dumps(generate(spec, Path(args.root) / spec.name, overwrite=args.overwrite), sort_keys=True), flush=True)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..config import parse_params_arg
+from ..config import JSON_OPTION, parse_params_arg
 from .step import import_tracks
 
 
@@ -10,7 +10,7 @@ def add_arguments(p) -> None:
     p.add_argument("frames", help="frames.h5 of the sequence")
     p.add_argument("source", help="PHALP/4D-Humans .pkl, a track_preds/<seq> folder, or a PoseTrack annotation .json")
     p.add_argument("out", help="output tracks.h5")
-    p.add_argument("--params", help="steps.tracks parameters as JSON, or @file.yaml")
+    p.add_argument("--params", help=f"steps.tracks parameters: {JSON_OPTION}")
     p.add_argument("--format", choices=["auto", "phalp_pkl", "track_preds", "posetrack"], help="source format (default: by the path)")
     p.add_argument("--shots", help="shot_idcs JSON {frame file name: shot index}")
     p.add_argument("--track-ids", help="all | longest-N | 001-007 (official syntax)")

@@ -11,6 +11,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 import zipfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -116,7 +117,7 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
     folder is not writable) the block runs unlocked.
     """
     try:
-        import fcntl
+        import fcntl  # lazy: POSIX only: without fcntl the block runs unlocked
 
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         f = open(path, "a")
@@ -134,12 +135,10 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
 def progress(iterable: Iterable[T], desc: str, total: int | None = None, unit: str = "it") -> Iterator[T]:
     """A tqdm bar on an interactive terminal; a log line every ~10 % otherwise (rule logs stay short)."""
     if sys.stderr.isatty():
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: tqdm only on an interactive terminal
 
         yield from tqdm(iterable, desc=desc, total=total, unit=unit, leave=False)
         return
-    import time
-
     step = max(1, (total or 0) // 10)
     i, last = 0, time.monotonic()
     for i, item in enumerate(iterable, 1):

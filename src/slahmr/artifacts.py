@@ -138,7 +138,7 @@ def _registry() -> dict[str, Schema]:
     """The registered schemas. The first call imports the declarations (:mod:`slahmr.schemas`, which
     registers them in docs order); they cannot be imported at the top of this module because they
     are built from its classes."""
-    from . import schemas  # noqa: F401
+    from . import schemas  # noqa: F401  (lazy: circular, the declarations are built from this module's classes)
 
     return _SCHEMAS
 
@@ -156,7 +156,7 @@ def schemas() -> dict[str, Schema]:
 
 def __getattr__(name: str) -> Any:
     """The constants of :mod:`slahmr.schemas` (``artifacts.CAMERA_STATUS``, ``artifacts.FRAMES`` ...)."""
-    from . import schemas as declared
+    from . import schemas as declared  # lazy: circular: the declarations are built from this module's classes
 
     if name in declared.__all__:
         return getattr(declared, name)

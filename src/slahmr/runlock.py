@@ -36,7 +36,7 @@ def release_stale_locks(workdir: str | os.PathLike = ".") -> list[Path]:
     if key in _held:
         return []
     try:
-        import fcntl
+        import fcntl  # lazy: POSIX only: without fcntl no lock is taken
 
         meta.mkdir(parents=True, exist_ok=True)
         f = open(meta / LOCK_NAME, "a")

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import numpy as np
 
-from . import artifacts
+from . import ArtifactError, artifacts
 
 
 def add_schema_arguments(p) -> None:
@@ -32,10 +33,6 @@ def add_inspect_arguments(p) -> None:
 
 
 def run_inspect(args) -> int:
-    import h5py
-
-    from . import ArtifactError
-
     step = args.step
     if step is None:
         try:

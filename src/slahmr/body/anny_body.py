@@ -189,9 +189,9 @@ def phenotype_tables(mask: Tensor, extrapolate: bool = False) -> dict[str, Tenso
     and firmness at 0.5, the three races at 1/3) fold into a constant per blend shape; the six
     exposed phenotypes contribute gathered factors.
     """
-    from anny.models.model_data import PHENOTYPE_VARIATIONS
-    from anny.models.phenotype import make_phenotype_anchors
-    from anny.utils.interpolation import linear_interpolation_coefficients
+    from anny.models.model_data import PHENOTYPE_VARIATIONS  # lazy: anny only when the anny backend is built
+    from anny.models.phenotype import make_phenotype_anchors  # lazy: anny only when the anny backend is built
+    from anny.utils.interpolation import linear_interpolation_coefficients  # lazy: anny only when the anny backend is built
 
     anchors = make_phenotype_anchors(torch.float64)
     slots, offset = {}, 0
@@ -291,8 +291,8 @@ class AnnyBody(BodyModel):
     ):
         super().__init__()
         t0 = time.perf_counter()
-        import anny
-        from anny.paths import get_anny_cache_path
+        import anny  # lazy: anny only when the anny backend is built
+        from anny.paths import get_anny_cache_path  # lazy: anny only when the anny backend is built
 
         cache = get_anny_cache_path()
         # the first load on a machine builds anny's cache (~1 min) and writes it non-atomically: one

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import json
 from collections.abc import Mapping
 from typing import Any
 
@@ -11,7 +12,9 @@ import torch
 
 from .._util import canonical_json
 from ..config import section_params
+from .anny_body import AnnyBody
 from .base import BodyModel
+from .smpl_body import SMPLBody
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -43,17 +46,11 @@ def _shallow_copy(model: BodyModel) -> BodyModel:
 
 @functools.lru_cache(maxsize=8)
 def _load(params_json: str) -> BodyModel:
-    import json
-
     p = json.loads(params_json)
     dtype = DTYPES[p["dtype"]]
     if p["backend"] == "anny":
-        from .anny_body import AnnyBody
-
         a = p["anny"]
         return AnnyBody(a["prior_mean"], a["prior_std"], a["extrapolate_phenotypes"], dtype=dtype)
-    from .smpl_body import SMPLBody
-
     return SMPLBody.from_files(
         p["model_path"], p["backend"], p["gender"], p["num_betas"], p["h36m_regressor"], dtype=dtype
     )

@@ -13,6 +13,7 @@ All functions are numpy, shapes in the docstrings; ``K`` is the 3x3 calibration 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -52,8 +53,6 @@ def essential_rotations(E: np.ndarray, x1: list[np.ndarray], x2: list[np.ndarray
         ``R_ij (P,3,3)`` (identity where undetermined) and ``ok (P,)``: determined (an E, at least
         ``min_points`` matches, a decomposition with points in front of both cameras).
     """
-    import cv2
-
     P = len(E)
     R = np.tile(np.eye(3), (P, 1, 1))
     ok = np.zeros(P, bool)

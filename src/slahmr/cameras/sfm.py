@@ -48,7 +48,7 @@ ROTATION_CONFIGS = (5, 6)  # PANORAMIC, PLANAR_OR_PANORAMIC: a homography explai
 
 
 def _pycolmap():
-    import pycolmap
+    import pycolmap  # lazy: pycolmap only for SfM (methods gt, droid and static do without)
 
     return pycolmap
 

@@ -204,7 +204,7 @@ def estimate_cameras(
     timings = {**cams.timings, "total": round(time.perf_counter() - t0, 3)}
     d.update(chunk=chunk, n_frames=T, seed=int(p["seed"]), method=cams.method)
     try:
-        import pycolmap
+        import pycolmap  # lazy: pycolmap only for SfM (methods gt, droid and static do without)
 
         d.setdefault("pycolmap", pycolmap.__version__)
     except ImportError:  # pragma: no cover - pycolmap is a dependency

@@ -35,7 +35,7 @@ def get_adapter(spec: Mapping[str, Any]) -> Adapter:
 
 
 def _load_builtin() -> None:
-    from . import egobody, generic, posetrack, synth, threedpw, video  # noqa: F401  (each registers itself)
+    from . import egobody, generic, posetrack, synth, threedpw, video  # noqa: F401  (lazy: circular, each registers itself in this package)
 
 
 __all__ = [

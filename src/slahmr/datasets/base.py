@@ -117,7 +117,7 @@ class Intrinsics:
 def default_intrinsics(width: int, height: int) -> np.ndarray:
     """:func:`slahmr.geometry.default_intrinsics` (``[f, f, W/2, H/2]``, ``f = 0.5 (W + H)``), imported
     when called, so that importing :mod:`slahmr.datasets` (the pipeline plans with it) loads no torch."""
-    from ..geometry import default_intrinsics as official_default
+    from ..geometry import default_intrinsics as official_default  # lazy: geometry imports torch; the workflow plans with this package
 
     return official_default(width, height)
 

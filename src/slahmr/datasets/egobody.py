@@ -34,6 +34,7 @@ from .. import InputError, safe_pickle
 from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
+from .generic import read_intrinsics_txt
 from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints, load_npz
 
 log = logging.getLogger(__name__)
@@ -157,8 +158,6 @@ class EgoBodyAdapter(Adapter):
             return Intrinsics(np.array([[fx, fy, cx, cy] for fx, fy, _ in per]), str(pv[0]))
         exported = self.root / "slahmr" / "cameras_gt" / seq.name / "intrinsics.txt"
         if exported.is_file():
-            from .generic import read_intrinsics_txt
-
             return Intrinsics(read_intrinsics_txt(exported), str(exported))
         return None
 
@@ -202,7 +201,7 @@ class EgoBodyAdapter(Adapter):
             valid &= np.array([bool(vd.get(n, False)) for n in images])
         kp2d = None
         if (rec / "keypoints.npz").is_file():
-            from ..importers.common import layout_for, to_coco17
+            from ..importers.common import layout_for, to_coco17  # lazy: the importers import torch; the workflow plans with this package
 
             kd = _npz_by_name(rec / "keypoints.npz", "keypoints")
             raw = np.stack([np.asarray(kd[n], dtype=np.float64).reshape(-1, 3) if n in kd else np.zeros((25, 3)) for n in images])

@@ -23,7 +23,7 @@ Frames of a video are named ``frame_<index:06d>`` (0-based), so track files of a
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +31,8 @@ import numpy as np
 from .. import InputError
 from ..frames import IMAGE_EXTS, VIDEO_EXTS, natural_key
 from . import register
-from .base import Adapter, DataSource, Intrinsics, Sequence, sanitize_name
-from .ground_truth import GroundTruth, read_cameras_npz, read_gt_npz
+from .base import Adapter, DataSource, Intrinsics, Sequence, sanitize_name, shot_chunk_names
+from .ground_truth import GroundTruth, GTCameras, read_cameras_npz, read_gt_npz
 
 META_KEYS = {"fps": "frame rate of the image folder (1/s)", "description": "free text"}
 
@@ -166,8 +166,6 @@ class GenericAdapter(Adapter):
         return seqs
 
     def chunks(self, seq: Sequence) -> list[str]:
-        from .base import shot_chunk_names
-
         shots = seq.extra["paths"].shots
         return shot_chunk_names(shots) if shots.is_file() else ["all"]
 
@@ -186,10 +184,6 @@ class GenericAdapter(Adapter):
     def ground_truth(self, seq: Sequence) -> GroundTruth | None:
         """gt.npz, with the cameras and intrinsics of cameras_gt.npz (row i = source frame i) taken at
         the GT rows' ``frame_index``; fps from gt.npz, else meta.json."""
-        from dataclasses import replace
-
-        from .ground_truth import GTCameras
-
         paths: GenericPaths = seq.extra["paths"]
         if not paths.gt.is_file():
             return None

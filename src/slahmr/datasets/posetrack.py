@@ -63,7 +63,7 @@ class PoseTrackAdapter(Adapter):
 
     def ground_truth(self, seq: Sequence) -> GroundTruth | None:
         """2D ground truth: per GT track id, boxes and COCO-17 keypoints on the annotated frames."""
-        from ..importers.posetrack import read_posetrack_json
+        from ..importers.posetrack import read_posetrack_json  # lazy: the importers import torch; the workflow plans with this package
 
         ann = seq.extra.get("annotations")
         if ann is None:

@@ -26,6 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .. import ConfigError
+from ..synth.spec import PRESETS, SequenceSpec
 from . import register
 from .base import DataSource, Intrinsics, Sequence, sanitize_name
 from .generic import GenericAdapter, GenericPaths
@@ -39,8 +40,6 @@ class SynthAdapter(GenericAdapter):
 
     def sequence_specs(self):
         """The sequence specs of this dataset (SequenceSpec), in order (validated)."""
-        from ..synth.spec import PRESETS, SequenceSpec
-
         preset = self.options["preset"]
         if preset not in PRESETS:
             raise ConfigError(f"dataset {self.name!r}: options.preset {preset!r} unknown; known: {sorted(PRESETS)}")

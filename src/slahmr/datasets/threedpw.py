@@ -87,7 +87,7 @@ class ThreeDPWAdapter(Adapter):
         return Intrinsics(np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]]), str(seq.extra["sequence_file"]))
 
     def ground_truth(self, seq: Sequence) -> GroundTruth:
-        from ..importers.common import to_coco17
+        from ..importers.common import to_coco17  # lazy: the importers import torch; the workflow plans with this package
 
         path = seq.extra["sequence_file"]
         d = load_sequence_pkl(path)

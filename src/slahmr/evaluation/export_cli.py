@@ -29,10 +29,14 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
 from .. import InputError, artifacts
+from ..body import load_body_model
 from ..config import JSON_OPTION, parse_params_arg
 from ..frames import frame_paths
+from ..mocap.export import write_body_bvh
+from ..optim.floor import floor_from_vector  # the optimiser's torch stack (stage 3 floors)
 from .export import WORLD, make_world_results, shape_key, write_world_results
 from .gltf import ZUP_TO_GLTF, CameraTrack, MeshTrack, write_glb
 from .phases import PhaseData, available_phases, read_phase, read_stages
@@ -50,10 +54,6 @@ def stage_floor(art: artifacts.Artifact) -> tuple[np.ndarray, float] | None:
     without a floor (1, 2). Stage 3 stores ``floor_planes (F, 3)``; the first one is used."""
     if "floor_planes" not in art:
         return None
-    from ..optim.floor import (
-        floor_from_vector,  # the optimiser's torch stack, only for stage 3
-    )
-
     n, d = floor_from_vector(torch.as_tensor(np.asarray(art["floor_planes"], np.float64)[0]))
     return n.numpy(), float(d)
 
@@ -144,10 +144,6 @@ def write_phase_results(
 
 def write_bvh_files(d: PhaseData, world: BvhWorld, body, track_ids: Sequence[str], fps: float, out_dir: Path) -> list[Path]:
     """``bvh/<track>.bvh`` of every track with at least two frames, and ``bvh/world.json``."""
-    from scipy.spatial.transform import Rotation
-
-    from ..mocap.export import write_body_bvh
-
     shape = torch.as_tensor(d.params["shape"], dtype=torch.float64)
     with torch.no_grad():
         rest = body.rest_joints(shape).numpy()  # (B,22,3) model frame
@@ -238,8 +234,6 @@ def export_chunk(
 
     @functools.cache
     def get_body():  # loaded once, and only for the outputs that need it
-        from ..body import load_body_model
-
         m = (body if body is not None else load_body_model(body_cfg or {})).to(torch.float64)
         if getattr(m, "name", None) != art.attrs["body_backend"]:
             raise InputError(f"{art.path}: fitted with body model {art.attrs['body_backend']!r}, the export has {getattr(m, 'name', '?')!r}")

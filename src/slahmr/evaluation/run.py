@@ -16,9 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from .. import InputError, artifacts
+from ..body import load_body_model
+from ..body.smpl_body import SMPLBody
 from ..config import JSON_OPTION, parse_params_arg, section_params, step_params
+from ..datasets import get_adapter
 from .evaluate import ChunkEvaluation, EvalParams, GroundTruth, PhasePrediction, evaluate_chunk
 from .joints import eval14_from_smpl22, resolve_protocol
 from .phases import available_phases, read_phase, read_stages
@@ -51,8 +55,6 @@ def phase_predictions(
 
 def _h36m_from_params(params: Mapping[str, np.ndarray], body) -> np.ndarray:
     """H36M-14 joints (BxTx14x3) of a phase's body parameters (:class:`~.phases.PhaseData` ``params``)."""
-    import torch
-
     if body is None or not hasattr(body, "h36m_joints"):
         raise InputError("the h36m14 protocol needs the SMPL/SMPL-H body backend with body.h36m_regressor")
     t = lambda k: torch.as_tensor(params[k], dtype=torch.float64)  # noqa: E731
@@ -107,10 +109,6 @@ class GenderedSMPL:
         self._cache: dict[str, Any] = {}
 
     def _model(self, gender: str):
-        import torch
-
-        from ..body.smpl_body import SMPLBody
-
         g = gender if gender in self.paths else "neutral"
         if g not in self.paths:
             raise InputError(f"ground truth needs the {gender} SMPL model: set steps.evaluate.gt_smpl_models.{gender}")
@@ -119,8 +117,6 @@ class GenderedSMPL:
         return self._cache[g]
 
     def _run(self, smpl, fn: str) -> np.ndarray:
-        import torch
-
         out = []
         for p, gender in enumerate(smpl.genders):
             m = self._model(gender)
@@ -149,18 +145,12 @@ def evaluate_files(
     body_cfg: Mapping[str, Any] | None = None,
 ) -> ChunkEvaluation:
     """Evaluate one chunk and write ``evaluate.h5``. ``stages``: stage name -> artifact path."""
-    import torch
-
-    from ..datasets import get_adapter
-
     torch.set_num_threads(1)  # tiny Umeyama fits: threading only adds synchronisation
     p = step_params("evaluate", params)
     body_p = section_params("body", body_cfg or {})
     protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
     body = None
     if protocol == "h36m14":
-        from ..body import load_body_model
-
         body = load_body_model(body_p)
     arts = read_stages(stages)
     fr = artifacts.read(frames, "frames")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import joblib
 import numpy as np
 import torch
 
@@ -74,8 +75,6 @@ def crop_camera_to_translation(cam: np.ndarray, center: np.ndarray, box_size: np
 
 def load_pkl(path: str | Path) -> dict:
     """Load a PHALP joblib pkl. InputError if it is missing, unreadable or not a frame dict."""
-    import joblib
-
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: PHALP pkl not found")

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from .. import ConfigError, InputError
@@ -79,8 +80,6 @@ def box_crops(boxes: np.ndarray, input_size: tuple[int, int], padding: float = P
 
 def crop_matrix(centre: np.ndarray, size: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
     """The 2x3 affine image pixel -> model input pixel of one crop (centre (2,), size (2,))."""
-    import cv2
-
     W, H = input_size
     src = np.zeros((3, 2), np.float32)
     src[0] = centre
@@ -92,8 +91,6 @@ def crop_matrix(centre: np.ndarray, size: np.ndarray, input_size: tuple[int, int
 
 def crop_image(image: np.ndarray, centre: np.ndarray, size: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
     """The model-input crop (H, W, C) of ``image`` (h, w, C) uint8, bilinear, black outside."""
-    import cv2
-
     W, H = input_size
     return cv2.warpAffine(image, crop_matrix(centre, size, input_size), (int(W), int(H)), flags=cv2.INTER_LINEAR)
 
@@ -107,8 +104,6 @@ def normalise(crops: np.ndarray, channel_order: str = "bgr") -> np.ndarray:
     Returns:
         (N, 3, H, W) float32 ``(value - MEAN) / STD`` per channel.
     """
-    import cv2
-
     if channel_order == "rgb":
         crops = crops[..., ::-1]
     elif channel_order != "bgr":
@@ -155,8 +150,6 @@ def decode_simcc(simcc_x: np.ndarray, simcc_y: np.ndarray, input_size: tuple[int
 
 def _blurred_log(heatmaps: np.ndarray, kernel: int) -> np.ndarray:
     """(N, K, h, w) -> log(clip(GaussianBlur(heatmap), 0.001, 50)), float32, per map."""
-    import cv2
-
     hm = np.ascontiguousarray(heatmaps, dtype=np.float32)
     out = np.empty_like(hm)
     for n, k in np.ndindex(hm.shape[:2]):
@@ -264,7 +257,7 @@ class PoseModel:
 
 
 def _providers(device: str) -> list[str]:
-    import onnxruntime as ort
+    import onnxruntime as ort  # lazy: onnxruntime is an optional extra (pose)
 
     if device == "cpu":
         return ["CPUExecutionProvider"]
@@ -287,7 +280,7 @@ def load_model(model: str | Path | None, kind: str = "rtmpose", input_size=(192,
     if channel_order not in ("bgr", "rgb"):
         raise ConfigError(f"steps.keypoints.detector.channel_order must be bgr or rgb, not {channel_order!r}")
     try:
-        import onnxruntime as ort
+        import onnxruntime as ort  # lazy: onnxruntime is an optional extra (pose)
     except ImportError:
         raise ConfigError('the keypoint detector needs onnxruntime: pip install "slahmr[pose]"') from None
     providers = _providers(device)
@@ -330,8 +323,6 @@ def detect_keypoints(frame_files: list[Path], boxes: np.ndarray, detected: np.nd
     Returns:
         (B, T, 17, 3) x, y, score (scores clipped to [0, 1]); zeros where not detected.
     """
-    import cv2
-
     B, T = detected.shape
     out = np.zeros((B, T, NUM_KEYPOINTS, 3))
     bad = detected & ~(np.isfinite(boxes).all(-1) & ((boxes[..., 2:] - boxes[..., :2]) > 0).any(-1))

@@ -37,7 +37,7 @@ def load_body_model(spec: dict[str, Any] | str):
             return getattr(importlib.import_module(mod), cls)()
         except (ImportError, AttributeError) as e:
             raise ConfigError(f"body model {spec!r}: cannot import it: {e}") from None
-    from ..body import load_body_model as load
+    from ..body import load_body_model as load  # lazy: the body models import torch
 
     return load({**spec, "dtype": "float64"})
 
@@ -71,11 +71,11 @@ def run(args) -> int:
 
 
 def _run_import(args) -> int:
-    import torch
+    import torch  # lazy: torch only for the sub-command that needs it (`slahmr mocap --help` stays fast)
 
-    from .importer import find_sources, import_files
-    from .sources import load_joint_map
-    from .store import write_store
+    from .importer import find_sources, import_files  # lazy: the importer imports torch
+    from .sources import load_joint_map  # lazy: the sources import torch
+    from .store import write_store  # lazy: the store imports torch
 
     torch.set_num_threads(max(1, args.threads))
     params = step_params("mocap", parse_params_arg(args.params))
@@ -111,7 +111,7 @@ def _run_import(args) -> int:
 
 
 def _run_plot(args) -> int:
-    from .plot import plot_frame
+    from .plot import plot_frame  # lazy: the plot imports torch and matplotlib
 
     out = plot_frame(args.store, args.clip, args.frame, args.out)
     print(f"wrote {out}")
@@ -119,11 +119,11 @@ def _run_plot(args) -> int:
 
 
 def _run_export(args) -> int:
-    import torch
+    import torch  # lazy: torch only for the sub-command that needs it
 
-    from .export import write_body_bvh
-    from .ik import rest_joints
-    from .store import read_store
+    from .export import write_body_bvh  # lazy: the exporter imports torch
+    from .ik import rest_joints  # lazy: the IK imports torch
+    from .store import read_store  # lazy: the store imports torch
 
     store = read_store(args.store)
     c = store.clip(args.clip)

@@ -14,10 +14,10 @@ from .store import read_store
 
 def plot_frame(store_path: str | os.PathLike, clip: str, frame: int, out: str | os.PathLike) -> Path:
     """Write a PNG with three views (3D, front, side) of one frame: targets (red) and model (blue)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (Agg) only when a plot is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib (Agg) only when a plot is drawn
 
     store = read_store(store_path)
     c = store.clip(clip)

@@ -14,7 +14,9 @@ from typing import Any
 import torch
 
 from .. import InputError, artifacts
-from ..config import step_params
+from ..body import load_body_model
+from ..config import section_params, step_params
+from ..priors.resolve import check_priors, load_init_prior, load_motion_prior, load_pose_prior
 from .ground import Ground, ground_from_cameras, ground_summary
 from .io import (
     fitted_stature,
@@ -26,6 +28,7 @@ from .io import (
     write_stage,
 )
 from .scene import load_chunk
+from .stage3 import fit_stage3
 from .stages import StageGround, fit_stage1, fit_stage2, initial_state, world_joints
 
 log = logging.getLogger(__name__)
@@ -39,10 +42,6 @@ def _setup(params: Mapping[str, Any], seed: int) -> torch.dtype:
 
 def load_models(body_cfg: Mapping[str, Any] | None, priors_cfg: Mapping[str, Any] | None, dtype: torch.dtype):
     """The configured body model and pose prior (defaults: anny and the open pose GMM)."""
-    from ..body import load_body_model
-    from ..config import section_params
-    from ..priors.resolve import check_priors, load_pose_prior
-
     body = load_body_model(body_cfg or {}).to(dtype)
     priors = section_params("priors", priors_cfg or {})
     check_priors(priors, body.name)
@@ -52,9 +51,6 @@ def load_models(body_cfg: Mapping[str, Any] | None, priors_cfg: Mapping[str, Any
 
 def load_motion_models(priors_cfg: Mapping[str, Any] | None, dtype: torch.dtype):
     """The configured HuMoR model, its description and the initial-state GMM (stage 3)."""
-    from ..config import section_params
-    from ..priors.resolve import load_init_prior, load_motion_prior
-
     priors = section_params("priors", priors_cfg or {})
     motion, info = load_motion_prior(priors["motion"])
     init_gmm, _ = load_init_prior(priors["init_gmm"])
@@ -153,8 +149,6 @@ def stage_ground(cameras: str | Path, given: Ground | None, cfg: Mapping[str, An
 
 
 def _run_stage3(chunk, models, init, p, record, inputs, out, motion_desc, scene_ground) -> artifacts.Artifact:
-    from .stage3 import fit_stage3
-
     if init is None:
         raise InputError("stage 3 needs --init stage2.h5")
     if len(models) != 4:

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from .. import artifacts
+from .. import InputError, artifacts
+from ..evaluation.body_size import stature
 from .lbfgs import RunLog
 from .scene import Chunk
 from .stages import FitState
@@ -66,9 +67,6 @@ def stage_attrs(stage: int, chunk: Chunk, run: RunLog, body_backend: str, pose_p
 
 def fitted_stature(body, shape: torch.Tensor) -> np.ndarray:
     """(B,) rest-mesh stature of each shape (m), NaN for a backend without a mesh."""
-    from .. import InputError
-    from ..evaluation.body_size import stature
-
     try:
         with torch.no_grad():
             return stature(body, shape).double().numpy()

@@ -29,8 +29,11 @@ import torch
 from torch import Tensor
 
 from .. import InputError
+from ..body import load_body_model
 from ..body.skeleton import CONTACT_JOINTS, SMPL_JOINTS
-from .state import MotionState, build_states, canonicalize, transform_state
+from ..mocap.store import read_store
+from .humor import transition_pairs
+from .state import MotionState, build_states, canonicalize, init_state_features, transform_state
 
 log = logging.getLogger(__name__)
 
@@ -83,9 +86,6 @@ def load_clip_sets(paths: Sequence[str | Path], min_frames: int = 2, dtype: torc
         InputError naming the store when it cannot be used (no stores, a custom body model,
         stores of different bodies or frame rates, clip names used twice).
     """
-    from ..body import load_body_model
-    from ..mocap.store import read_store
-
     if not paths:
         raise InputError("train-prior needs at least one clip store (slahmr mocap import ...)")
     clips: list[Clip] = []
@@ -248,8 +248,6 @@ class Transitions:
 
 def build_transitions(clips: Sequence[Clip], exact_heading: bool = True, dtype: torch.dtype = torch.float32) -> Transitions:
     """:func:`~slahmr.priors.humor.transition_pairs` of every clip, concatenated (HuMoR's training data)."""
-    from .humor import transition_pairs
-
     prev, nxt, con, rest, count = [], [], [], [], []
     for c in clips:
         s = c.states.map(lambda v, _: v[None])
@@ -285,7 +283,5 @@ def canonical_windows(clip: Clip, length: int, stride: int, exact_heading: bool 
 
 def init_state_samples(clips: Sequence[Clip], exact_heading: bool = True) -> np.ndarray:
     """Every frame of the clips in its own aligned frame, as 138-d init-state features (N, 138) float64."""
-    from .state import init_state_features
-
     feats = [init_state_features(canonicalize(c.states, exact=exact_heading)[0]) for c in clips]
     return torch.cat(feats).double().numpy()

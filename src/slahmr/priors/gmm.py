@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from .. import InputError
 from .._util import single_threaded_blas
 from . import _io
+from .state import INIT_STATE_DIM
 
 log = logging.getLogger(__name__)
 
@@ -275,7 +276,5 @@ def fit_gmm(
 
 def load_init_gmm(path: str | Path) -> tuple[GaussianMixture, dict]:
     """The initial-state GMM over the 138-d init-state features (official ``prior_gmm.npz`` or ours)."""
-    from .state import INIT_STATE_DIM
-
     gmm, _, meta = load_gmm(path, dim=INIT_STATE_DIM, what="initial-state GMM")
     return gmm, meta

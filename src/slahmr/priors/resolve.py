@@ -18,6 +18,7 @@ Files this project writes record the body backends they were trained for.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -60,13 +61,11 @@ def prior_backends(which: str, setting: str) -> tuple[tuple[str, ...], str]:
         return BODY_BACKENDS, "the open prior (not shipped yet)"
     record = path.with_name(TRAINING_RECORD)
     if setting == OPEN and record.is_file():  # the shipped record: no torch import for config validation
-        import json
-
         backends = tuple(json.loads(record.read_text())["body_backends"])
         return backends, f"the open {which} prior {path} (trained for {list(backends)})"
     if which == "motion":
-        from . import _io
-        from .humor import checkpoint_info
+        from . import _io  # lazy: torch: config validation reads priors without it
+        from .humor import checkpoint_info  # lazy: torch: config validation reads priors without it
 
         ckpt = _io.torch_load(path, mmap=True)
         if not isinstance(ckpt, Mapping):
@@ -74,7 +73,7 @@ def prior_backends(which: str, setting: str) -> tuple[tuple[str, ...], str]:
         info = checkpoint_info(ckpt)
         official, meta = info["official"], info["meta"]
     else:
-        from ._io import read_npz
+        from ._io import read_npz  # lazy: torch: config validation reads priors without it
 
         _, meta = read_npz(path, ("weights", "means", "covariances"), "initial-state GMM")
         official = not meta
@@ -147,22 +146,22 @@ def _existing(which: str, setting: str) -> Path:
 
 def load_motion_prior(setting: str = OPEN):
     """The HuMoR model of a ``priors.motion`` setting: ``(model, info)`` (see :func:`~slahmr.priors.humor.load_humor`)."""
-    from .humor import load_humor
+    from .humor import load_humor  # lazy: torch: config validation reads priors without it
 
     return load_humor(_existing("motion", setting))
 
 
 def load_init_prior(setting: str = OPEN):
     """The initial-state GMM of a ``priors.init_gmm`` setting: ``(gmm, meta)``."""
-    from .gmm import load_init_gmm
+    from .gmm import load_init_gmm  # lazy: torch: config validation reads priors without it
 
     return load_init_gmm(_existing("init_gmm", setting))
 
 
 def load_pose_prior(setting: str = GMM):
     """The :class:`~slahmr.priors.pose.PosePrior` of a ``priors.pose`` setting."""
-    from .pose import VPoserPrior, load_pose_gmm
-    from .vposer import load_vposer
+    from .pose import VPoserPrior, load_pose_gmm  # lazy: torch: config validation reads priors without it
+    from .vposer import load_vposer  # lazy: torch: config validation reads priors without it
 
     path = _existing("pose", setting)
     if path.is_dir():

@@ -47,10 +47,11 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from .. import InputError, __version__
+from .._util import progress
 from ..body.kinematics import forward_kinematics
 from ..body.skeleton import CONTACT_JOINTS, NUM_JOINTS, SMPL_PARENTS
 from ..config import JSON_OPTION, parse_params_arg, step_params
-from ..geometry import angle_between
+from ..geometry import angle_between, rotmat_to_rotvec
 from .data import (
     Clip,
     ClipSet,
@@ -63,9 +64,11 @@ from .data import (
     mirror_clip,
     split_clips,
 )
-from .humor import NUM_CONTACTS, OUTPUT_DIM, HumorModel, apply_delta, canonical_step, save_humor
+from .gmm import fit_gmm, save_gmm
+from .humor import NUM_CONTACTS, OUTPUT_DIM, OUTPUT_LAYOUT, HumorModel, apply_delta, canonical_step, save_humor, transition_pairs
+from .pose import fit_pose_gmm
 from .resolve import OPEN_FILES, TRAINING_RECORD
-from .state import PACKED, STATE_LAYOUT
+from .state import PACKED, STATE_LAYOUT, cat_states, unpack_state
 
 log = logging.getLogger(__name__)
 
@@ -109,9 +112,6 @@ def delta_targets(x_prev: Tensor, x_next: Tensor) -> Tensor:
     Rotations as the axis-angle of ``R_next R_prev^T`` (left-multiplied residuals), everything
     else ``x_next - x_prev``; contact logits 0.
     """
-    from ..geometry import rotmat_to_rotvec
-    from .humor import OUTPUT_LAYOUT
-
     N = x_prev.shape[0]
     parts = []
     for k, n in OUTPUT_LAYOUT:
@@ -380,8 +380,6 @@ def train_motion_prior(
     ss_end = round(p["sched_sampling"][1] * p["epochs"])
     history: list[dict[str, Any]] = []
     best: dict[str, Any] = {"epoch": None, "val_loss": math.inf, "state": None}
-    from .._util import progress
-
     t_start = time.perf_counter()
     for epoch in progress(range(p["epochs"]), "train-prior", total=p["epochs"], unit="epoch"):
         sch = schedule(epoch, p)
@@ -438,9 +436,6 @@ def evaluate_motion_prior(model: HumorModel, clips: Sequence[Clip], horizons: Se
     * ``rollout_prior_<h>_mm``: the same with prior-mean latents (a deterministic forecast);
     * ``const_vel_<h>_mm``: the reference of extrapolating the first state's joint velocities.
     """
-    from .humor import transition_pairs
-    from .state import unpack_state
-
     H = max(horizons)
     out: dict[str, float] = {}
     with torch.no_grad():
@@ -465,8 +460,6 @@ def evaluate_motion_prior(model: HumorModel, clips: Sequence[Clip], horizons: Se
         wins = [w for w in wins if w.batch_shape[0] > 0]
         if not wins:
             raise InputError(f"no validation clip has {H + 1} frames for the rollout errors")
-        from .state import cat_states
-
         seq = cat_states([w.map(lambda v, _: v.float()) for w in wins], 0)  # (M, H + 1)
         x0 = seq.index(slice(None), 0)
         gt = seq.joints[:, 1:]
@@ -489,8 +482,6 @@ def evaluate_motion_prior(model: HumorModel, clips: Sequence[Clip], horizons: Se
 
 def fit_init_prior(train: Sequence[Clip], val: Sequence[Clip], p: Mapping[str, Any], seed: int) -> tuple[Any, dict[str, Any]]:
     """The initial-state GMM on every training frame (canonical), and its mean log-likelihood on both splits."""
-    from .gmm import fit_gmm
-
     Xt, Xv = init_state_samples(train), init_state_samples(val)
     gmm, info = fit_gmm(Xt, p["init_gmm_components"], reg_covar=p["init_gmm_reg_covar"], seed=seed)
     with torch.no_grad():
@@ -509,8 +500,6 @@ def energy_stats(prior, poses: np.ndarray) -> dict[str, float]:
 
 def fit_pose_prior(train: Sequence[Clip], val: Sequence[Clip], p: Mapping[str, Any], seed: int, meta: Mapping[str, Any]):
     """The stage-2 pose GMM on every training pose; energy statistics on both splits."""
-    from .pose import fit_pose_gmm
-
     Pt = np.concatenate([c.pose_body for c in train])
     Pv = np.concatenate([c.pose_body for c in val])
     prior = fit_pose_gmm(Pt, n_components=p["pose_gmm_components"], reg_covar=p["pose_gmm_reg_covar"], seed=seed, meta=meta)
@@ -549,8 +538,6 @@ def train_priors(
     Returns:
         the training record (also written to ``training.json``): metadata, metrics, history.
     """
-    from .gmm import save_gmm
-
     out = Path(out_dir)
     t0 = time.perf_counter()
     load0 = os.getloadavg()
@@ -630,10 +617,10 @@ def _jsonable(o: Any) -> Any:
 
 def plot_training_curve(history: Sequence[Mapping[str, Any]], path: str | Path, title: str = "") -> Path:
     """PNG of the training and validation losses per epoch (log scale) and the phases of the schedule."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (Agg) only when the curve is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib (Agg) only when the curve is drawn
 
     ep = [h["epoch"] + 1 for h in history]
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))

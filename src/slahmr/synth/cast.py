@@ -21,6 +21,8 @@ import torch
 
 from .. import InputError
 from ..body.convention import SMPL_J0
+from ..mocap.retarget import SourceClip, mocap_params, retarget
+from . import skeleton as sk
 from .people import (
     CLIP_KINDS,
     Person,
@@ -150,8 +152,6 @@ class SkeletonCast:
     for drawing only."""
 
     def __init__(self, spec: SequenceSpec, body, skeletons_file: str | None = None):
-        from . import skeleton as sk
-
         self.kind_weights = SKELETON_KIND_WEIGHTS
 
         self.sk, self.spec, self.body = sk, spec, body
@@ -196,8 +196,6 @@ class SkeletonCast:
 
     def drawn_person(self, name: str, clips, mj, active: np.ndarray) -> tuple[Person, dict]:
         """The body model retargeted to a skeleton's joints (drawn only), and its fit errors."""
-        from ..mocap.retarget import SourceClip, mocap_params, retarget
-
         fps = self.spec.fps
         src = SourceClip(targets=mj.joints, kinds=mj.kinds, spine=mj.spine, fps=fps, source_fps=fps, rotations=mj.segments)
         r = retarget(self.body, src, mocap_params())

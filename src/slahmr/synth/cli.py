@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import ConfigError
 from ..config import JSON_OPTION, parse_params_arg
+from .spec import PRESETS, SequenceSpec
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +52,6 @@ def run(args) -> int:
 
 
 def _preset_spec(text: str):
-    from .spec import PRESETS
-
     preset, _, name = text.partition("/")
     specs = {s.name: s for s in PRESETS.get(preset, ())}
     if preset not in PRESETS or name not in specs:
@@ -62,8 +61,6 @@ def _preset_spec(text: str):
 
 def spec_from_args(args):
     """The SequenceSpec of ``slahmr synth generate``'s arguments."""
-    from .spec import SequenceSpec
-
     base = _preset_spec(args.preset).to_dict() if args.preset else {}
     base.update(parse_params_arg(args.spec, "--spec"))
     for k in OPTIONS:
@@ -78,7 +75,7 @@ def spec_from_args(args):
 
 
 def _run_generate(args) -> int:
-    from .demo import generate
+    from .demo import generate  # lazy: the generator imports torch (`slahmr synth --help` stays fast)
 
     summary = generate(spec_from_args(args), args.out, overwrite=args.overwrite)
     print(json.dumps(summary, sort_keys=True))
@@ -86,9 +83,7 @@ def _run_generate(args) -> int:
 
 
 def _run_demo(args) -> int:
-    from .demo import generate
-    from .spec import PRESETS, SequenceSpec
-
+    from .demo import generate  # lazy: the generator imports torch
     if args.preset not in PRESETS:
         raise ConfigError(f"--preset {args.preset!r}: known presets {sorted(PRESETS)}")
     over = parse_params_arg(args.overrides, "--overrides")
@@ -99,14 +94,14 @@ def _run_demo(args) -> int:
 
 
 def _run_preview(args) -> int:
-    from .preview import preview
+    from .preview import preview  # lazy: the preview imports cv2
 
     print(f"wrote {preview(args.seq_dir, args.frame, args.out)}")
     return 0
 
 
 def _run_skeletons(args) -> int:
-    from .skeleton import load_skeletons, write_skeletons
+    from .skeleton import load_skeletons, write_skeletons  # lazy: the skeletons import torch
 
     clip, _, frame = args.neutral.rpartition(":")
     if not clip or not frame.isdigit():

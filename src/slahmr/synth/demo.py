@@ -33,6 +33,10 @@ from scipy.spatial.transform import Rotation
 
 from .. import ConfigError, InputError
 from .._util import atomic_dir, progress
+from ..body import load_body_model
+from ..datasets.generic import GenericPaths, write_meta
+from ..datasets.ground_truth import GroundTruth, write_cameras_npz, write_gt_npz
+from ..importers.track_preds import write_shot_idcs, write_track_preds
 from . import upstream as up
 from .cast import Placed, Truth, make_cast
 from .people import BodyFrames, Person, people_vertices, schedule
@@ -318,8 +322,6 @@ def frame_name(k: int, ext: str = "jpg") -> str:
 
 def generator_body():
     """The body model the generator animates and draws: anny (the shipped clips are fitted to it)."""
-    from ..body import load_body_model
-
     return load_body_model({"backend": "anny", "dtype": "float32"})
 
 
@@ -333,10 +335,6 @@ def generate(spec: SequenceSpec, out_dir: str | os.PathLike, overwrite: bool = F
     (``slahmr._util.atomic_dir``; an existing non-empty ``out_dir`` needs ``overwrite``).
     Returns a summary (counts, seconds).
     """
-    from ..datasets.generic import GenericPaths, write_meta
-    from ..datasets.ground_truth import GroundTruth, write_cameras_npz, write_gt_npz
-    from ..importers.track_preds import write_shot_idcs, write_track_preds
-
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:

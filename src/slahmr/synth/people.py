@@ -35,6 +35,8 @@ from scipy.spatial.transform import Rotation
 
 from .. import InputError
 from ..body.base import BodyModel
+from ..evaluation.body_size import rest_stature
+from ..mocap.store import read_store
 
 log = logging.getLogger(__name__)
 
@@ -74,8 +76,6 @@ def clips_path() -> Path:
 @functools.lru_cache(maxsize=4)
 def load_clips(path: str | None = None) -> dict[str, Clip]:
     """All clips of a clip store (default: the shipped one), by name. Cached per path."""
-    from ..mocap.store import read_store
-
     p = Path(path) if path else clips_path()
     if not p.is_file():
         raise InputError(f"{p}: clip store not found (the demo's clips ship with the package: reinstall slahmr)")
@@ -137,8 +137,6 @@ def hip_height(body: BodyModel, shape: np.ndarray) -> float:
 
 def rest_height(body: BodyModel, shape: np.ndarray) -> float:
     """Stature (m) of the rest mesh of ``shape`` (:func:`slahmr.evaluation.body_size.rest_stature`)."""
-    from ..evaluation.body_size import rest_stature
-
     return float(rest_stature(body, shape))
 
 

@@ -34,6 +34,7 @@ from torch import Tensor
 
 from ..body.base import BodyModel
 from ..geometry import invert_rigid, look_at, project, rotmat_to_rotvec, rotvec_to_rotmat, transform_points
+from ..mocap.store import read_store
 from ..optim.scene import Chunk
 
 SMPL_TO_ZUP = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # SMPL y-up -> world z-up
@@ -72,8 +73,6 @@ def load_clips(stores: Sequence[str | Path], patterns: Sequence[str] = ("*",), m
     Returns:
         the clips, sorted by name (float64).
     """
-    from ..mocap.store import read_store
-
     out = []
     for path in stores:
         store = read_store(path)

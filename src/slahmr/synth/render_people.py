@@ -17,6 +17,7 @@ and hands, a shirt, trousers, shoes), a seeded palette per person.
 
 from __future__ import annotations
 
+import colorsys
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,8 +134,6 @@ def part_labels(weights: np.ndarray) -> np.ndarray:
 
 def palette(rng: np.random.Generator) -> np.ndarray:
     """A person's colours (4, 3) float RGB: skin, shirt, trousers, shoes."""
-    import colorsys
-
     skin = SKIN_TONES[rng.integers(len(SKIN_TONES))]
     h = rng.uniform()
     shirt = np.array(colorsys.hsv_to_rgb(h, rng.uniform(0.35, 0.9), rng.uniform(0.45, 0.95))) * 255

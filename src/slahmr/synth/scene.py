@@ -30,6 +30,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import skimage.data
+from PIL import Image
 
 log = logging.getLogger(__name__)
 
@@ -91,9 +93,6 @@ class Texture:
 @functools.cache
 def _photos() -> tuple[np.ndarray, ...]:
     """The bundled scikit-image photographs as RGB uint8 arrays (grey ones replicated)."""
-    import skimage.data
-    from PIL import Image
-
     root = Path(skimage.data.__file__).parent
     out = []
     for name in PHOTOS:

@@ -55,7 +55,7 @@ from ..mocap.resample import (
 )
 from ..mocap.retarget import DIRECT, FREE, SPINE, SPINE_CHAIN, up_to_z
 from ..mocap.retarget import spine_targets as _spine_targets
-from ..mocap.sources import KNOWN, SourceSet, labels_for
+from ..mocap.sources import KNOWN, SourceSet, detect, labels_for
 from .people import blend_rotvecs
 
 log = logging.getLogger(__name__)
@@ -164,8 +164,6 @@ def write_skeletons(out: str | Path, files: Sequence[str | Path], neutral: tuple
     looking ahead. Every file must have the same skeleton (joints, parents, channels and bone
     lengths: the native stature is measured once, on the neutral frame).
     """
-    from ..mocap.sources import detect
-
     motions = [read_bvh(f) for f in files]
     names = [Path(f).stem for f in files]
     if len(set(names)) != len(names):

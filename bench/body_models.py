@@ -101,8 +101,8 @@ def main(argv=None) -> None:
     bench_backend("", anny_model, B, T, out)
 
     if not args.skip_smplh:
-        from body_helpers import random_model_arrays, smplx_model, write_smplh_npz
         from slahmr.body.smpl_body import SMPLBody
+        from smpl_files import random_model_arrays, smplx_model, write_smplh_npz
 
         with tempfile.TemporaryDirectory() as tmp:
             arrays = random_model_arrays("smplh", seed=0)

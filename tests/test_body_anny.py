@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 
-from body_helpers import check_interface, random_model_arrays, smplx_model
 from slahmr.body import load_body_model
 from slahmr.body.anny_body import (
     ANNY_TO_SMPL,
@@ -26,6 +25,7 @@ from slahmr.body.anny_body import (
 from slahmr.body.skeleton import COCO17, SMPL_JOINTS
 from slahmr.config import schema
 from slahmr.geometry import rotation_between, rotvec_to_rotmat
+from smpl_files import check_interface, random_model_arrays, smplx_model
 
 F64 = torch.float64
 J = {n: i for i, n in enumerate(SMPL_JOINTS)}

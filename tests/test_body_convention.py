@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 import torch
 
-from body_helpers import random_smpl_body
 from slahmr.body.anny_body import AnnyBody
 from slahmr.body.base import local_rotmats
 from slahmr.body.convention import (
@@ -17,6 +16,7 @@ from slahmr.body.convention import (
 from slahmr.body.kinematics import children, forward_kinematics
 from slahmr.body.skeleton import SMPL_JOINTS, SMPL_PARENTS
 from slahmr.geometry import rotvec_to_rotmat
+from smpl_files import random_smpl_body
 
 F64 = torch.float64
 J = {n: i for i, n in enumerate(SMPL_JOINTS)}

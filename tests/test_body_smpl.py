@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from body_helpers import check_interface, random_model_arrays, smplx_model, write_smpl_pkl, write_smplh_npz
 from slahmr import ConfigError, InputError
 from slahmr.body import load_body_model
 from slahmr.body.lbs import resynthesise_hips
 from slahmr.body.skeleton import COCO17, OPENPOSE25, SMPL_JOINTS
 from slahmr.body.smpl_body import FACE_VERTEX_IDS, H36M_TO_EVAL14, SMPLBody, read_model_file
+from smpl_files import check_interface, random_model_arrays, smplx_model, write_smpl_pkl, write_smplh_npz
 
 F64 = torch.float64
 

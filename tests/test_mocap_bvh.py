@@ -6,13 +6,13 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from conftest import SHARED
-from helpers_body import LinearSkeletonModel
 from slahmr import InputError
 from slahmr.body.skeleton import SMPL_JOINTS
 from slahmr.mocap.bvh import euler_to_rotmat, has_synthetic_first_frame, parse_bvh, read_bvh, rotmat_to_euler, write_bvh
 from slahmr.mocap.export import write_body_bvh
 from slahmr.mocap.retarget import Y_UP_TO_Z_UP, bvh_targets
 from slahmr.mocap.sources import BANDAI_NAMCO, CMU, SourceSet, detect, labels_for
+from toy_body import LinearSkeletonModel
 
 MOCAP = SHARED / "mocap"
 BANDAI_CLIP = MOCAP / "bandai-namco-research-motiondataset/dataset/Bandai-Namco-Research-Motiondataset-1/data/dataset-1_walk_normal_001.bvh"

@@ -7,7 +7,6 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from conftest import SHARED
-from helpers_body import LinearSkeletonModel
 from slahmr import ArtifactError, InputError, artifacts
 from slahmr.body.kinematics import forward_kinematics
 from slahmr.body.skeleton import SMPL_JOINTS, SMPL_PARENTS
@@ -21,9 +20,10 @@ from slahmr.mocap.resample import resample_linear, resample_positions, resample_
 from slahmr.mocap.retarget import contacts, estimate_floor, mocap_params, points_along
 from slahmr.mocap.sources import load_joint_map
 from slahmr.mocap.store import read_store, write_store
+from toy_body import LinearSkeletonModel
 
 MOCAP = SHARED / "mocap"
-MODEL = "helpers_body:LinearSkeletonModel"
+MODEL = "toy_body:LinearSkeletonModel"
 
 
 @pytest.fixture(autouse=True)

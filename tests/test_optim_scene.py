@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from body_helpers import random_smpl_body
 from slahmr.body.anny_body import AnnyBody
 from slahmr.body.convention import SMPL_J0, smpl_rest_joints
 from slahmr.body.skeleton import SMPL_JOINTS
 from slahmr.geometry import rotvec_to_rotmat
 from slahmr.optim.scene import Chunk, from_tracker_camera, tracker_params, world_init
+from smpl_files import random_smpl_body
 
 F64 = torch.float64
 HIPS = [SMPL_JOINTS.index("left_hip"), SMPL_JOINTS.index("right_hip")]

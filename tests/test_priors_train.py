@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from conftest import REPO
-from slahmr import InputError
+from slahmr import ConfigError, InputError
 from slahmr.body import load_body_model
 from slahmr.cli import main
 from slahmr.config import step_params
@@ -269,7 +269,7 @@ def test_shipped_priors_load_with_their_records():
     assert any("_walk_" in n for n in val) and any("_run_" in n for n in val) and any("turn" in n for n in val)
     assert set(val).isdisjoint(rec["split"]["train"]) and "131_01" in val
     assert resolve.prior_backends("motion", "open")[0] == ("anny",)
-    with pytest.raises(Exception, match="valid only with body.backend in \\['anny'\\]"):
+    with pytest.raises(ConfigError, match="valid only with body.backend in \\['anny'\\]"):
         resolve.check_prior_body({}, "smplh")
     total = sum(p.stat().st_size for p in SHIPPED.iterdir())
     assert total < 8_000_000, total

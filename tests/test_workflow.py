@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from conftest import REPO, write_images, write_video
-from slahmr import ConfigError, artifacts
+from slahmr import ConfigError, InputError, artifacts
 from slahmr.pipeline import Plan
 
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -58,7 +58,7 @@ def test_plan_official_video_layout(tmp_path):
 
 
 def test_plan_errors(tmp_path):
-    with pytest.raises(Exception, match="root folder .* not found"):
+    with pytest.raises(InputError, match="root folder .* not found"):
         Plan({"datasets": [{"name": "c", "type": "video", "root": str(tmp_path / "none")}]}).sequences("c")
     with pytest.raises(ConfigError, match="used twice"):
         Plan({"datasets": [{"name": "c", "type": "video", "root": "."}] * 2})

@@ -63,7 +63,7 @@ def test_json_option_from_a_file_equals_the_inline_one(tmp_path, capsys):
     for form in ("p.json", "p.yaml", "@p.json", "@p.yaml"):
         f = f"@{tmp_path / form[1:]}" if form.startswith("@") else str(tmp_path / form)
         assert parse_params_arg(f, "--params") == inline, form
-    with pytest.raises(ConfigError, match=r"--body: .*missing\.yaml: file not found"):
+    with pytest.raises(ConfigError, match=r"missing\.yaml: --body file not found"):
         parse_params_arg(str(tmp_path / "missing.yaml"), "--body")
     (tmp_path / "list.yaml").write_text("[1, 2]\n")
     with pytest.raises(ConfigError, match="must be a JSON object"):

@@ -11,6 +11,7 @@ from slahmr.evaluation import association as A
 from slahmr.evaluation import cameras as C
 from slahmr.evaluation import joints as JP
 from slahmr.evaluation import metrics as M
+from slahmr.geometry import apply_similarity, umeyama
 
 RNG = np.random.default_rng(0)
 
@@ -106,8 +107,8 @@ def test_flattening_is_track_major_and_defines_the_first_two_frames():
     np.testing.assert_array_equal(f.pred[0], pred[0, 2])
     # W-MPJPE fits on flattened entries 0 and 1 = track 0, frames 2 and 3
     aligned = M.align_first(f.pred, f.gt)
-    s, R, t = M.similarity(f.pred[:2].reshape(-1, 3), f.gt[:2].reshape(-1, 3))
-    np.testing.assert_allclose(aligned, M.apply_sim(s, R, t, f.pred.reshape(-1, 3)).reshape(f.pred.shape))
+    s, R, t = umeyama(f.pred[:2].reshape(-1, 3), f.gt[:2].reshape(-1, 3))
+    np.testing.assert_allclose(aligned, apply_similarity(s, R, t, f.pred.reshape(-1, 3)).reshape(f.pred.shape))
 
 
 def test_joint_metrics_bundle_matches_the_single_functions():

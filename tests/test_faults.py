@@ -345,5 +345,5 @@ def test_fault_cut_ground_truth_file_is_named(tmp_path):
                      joints_world=np.zeros((1, 3, 22, 3)), fps=30.0, world="test")
     path = write_gt_npz(tmp_path / "gt.npz", gt)
     path.write_bytes(path.read_bytes()[:200])
-    with pytest.raises(InputError, match=r"gt\.npz: not a readable npz file"):  # before: zipfile.BadZipFile
+    with pytest.raises(InputError, match=r"gt\.npz: not a readable \.npz file"):  # before: zipfile.BadZipFile
         read_gt_npz(path)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
+import yaml
 from threadpoolctl import threadpool_limits
 
 from . import InputError
@@ -148,6 +149,23 @@ def progress(iterable: Iterable[T], desc: str, total: int | None = None, unit: s
         yield item
 
 
+def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> Any:
+    """The content of a YAML (or JSON) file, None for an empty one.
+
+    Raises:
+        ``error`` (default :class:`~slahmr.InputError`) naming the file (and ``what`` it should be)
+        when it is missing or not valid YAML.
+    """
+    error = error or InputError
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except yaml.YAMLError as e:
+        raise error(f"{path}: not valid YAML: {e}") from None
+
+
 def load_npz(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> dict[str, Any]:
     """Every array of an ``.npz`` file (no pickles), read into memory.
 
@@ -162,5 +180,5 @@ def load_npz(path: str | os.PathLike, what: str, error: type[Exception] | None =
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:  # a cut file is not a zip any more
         raise error(f"{path}: not a readable .npz file ({e})") from None

@@ -20,6 +20,7 @@ import jsonschema
 import yaml
 
 from . import ConfigError
+from ._util import read_yaml
 from .priors.resolve import check_priors
 
 
@@ -125,13 +126,7 @@ def _check_dataset_steps(config: Mapping[str, Any], ds: Mapping[str, Any], where
 
 
 def load_config(path: str | Path) -> dict:
-    path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: configuration file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    raw = read_yaml(path, "configuration file", ConfigError) or {}
     return validate_config(raw, str(path))
 
 
@@ -196,12 +191,7 @@ def parse_params_arg(text: str | None, option: str = "--params") -> dict:
         return {}
     path = Path(text[1:]) if text.startswith("@") else Path(text) if text.lower().endswith(PARAMS_FILE_SUFFIXES) else None
     if path is not None:
-        try:
-            out = yaml.safe_load(path.read_text()) or {}  # YAML reads JSON too
-        except FileNotFoundError:
-            raise ConfigError(f"{option}: {path}: file not found") from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{option}: {path} is not valid JSON/YAML: {e}") from None
+        out = read_yaml(path, f"{option} file", ConfigError) or {}  # YAML reads JSON too
         where = f"{option}: {path}"
     else:
         try:

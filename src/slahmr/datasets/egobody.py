@@ -31,11 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import InputError, safe_pickle
+from .._util import load_npz
 from ..frames import natural_key
 from . import register
 from .base import Adapter, Intrinsics, Sequence, find_official_outputs, fixed_chunk_names
 from .generic import read_intrinsics_txt
-from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints, load_npz
+from .ground_truth import GroundTruth, GTCameras, SmplParams, boxes_from_keypoints
 
 log = logging.getLogger(__name__)
 
@@ -101,7 +102,7 @@ def _frame_id(name: str) -> str:
 
 
 def _npz_by_name(path: Path, key: str) -> dict[str, np.ndarray]:
-    z = load_npz(path, "EgoBody npz file")
+    z = load_npz(path, "EgoBody npz")
     if "imgname" not in z or key not in z:
         raise InputError(f"{path}: expected keys 'imgname' and {key!r}, found {sorted(z)}")
     return {Path(str(n)).name: v for n, v in zip(z["imgname"], z[key])}

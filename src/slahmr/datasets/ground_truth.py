@@ -20,7 +20,6 @@ The project's own file formats (written by the synthetic demo, read by the ``gen
 from __future__ import annotations
 
 import os
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import InputError
+from .._util import load_npz
 
 
 @dataclass(frozen=True)
@@ -204,17 +204,6 @@ def _as_str_tuple(a) -> tuple[str, ...]:
     return tuple(str(x) for x in np.asarray(a).reshape(-1).tolist())
 
 
-def load_npz(path: Path, what: str) -> dict[str, np.ndarray]:
-    """The arrays of an ``.npz`` (no pickles); a missing, cut or damaged file is an InputError naming it."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise InputError(f"{path}: {what} not found") from None
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:  # a cut file is not a zip any more
-        raise InputError(f"{path}: not a readable npz file: {e}") from None
-
-
 def write_gt_npz(path: str | os.PathLike, gt: GroundTruth) -> Path:
     """Write ``gt`` as a generic-layout ``gt.npz`` (cameras and intrinsics go to ``cameras_gt.npz``)."""
     path = Path(path)
@@ -241,7 +230,7 @@ def write_gt_npz(path: str | os.PathLike, gt: GroundTruth) -> Path:
 def read_gt_npz(path: str | os.PathLike, cameras: GTCameras | None = None, intrinsics: np.ndarray | None = None) -> GroundTruth:
     """Read a generic-layout ``gt.npz``; unknown keys, wrong shapes and NaNs are InputErrors naming the file."""
     path = Path(path)
-    d = load_npz(path, "ground-truth file")
+    d = load_npz(path, "ground-truth")
     unknown = sorted(set(d) - set(GT_KEYS))
     if unknown:
         raise InputError(f"{path}: unknown keys {unknown}; known: {sorted(GT_KEYS)}")
@@ -300,7 +289,7 @@ def write_cameras_npz(path: str | os.PathLike, R_w2c: np.ndarray, t_w2c: np.ndar
 def read_cameras_npz(path: str | os.PathLike) -> tuple[GTCameras, np.ndarray]:
     """Read ``cameras_gt.npz`` -> (metric cameras, (T, 4) intrinsics in source pixels)."""
     path = Path(path)
-    d = load_npz(path, "camera file")
+    d = load_npz(path, "camera")
     unknown = sorted(set(d) - set(CAMERA_KEYS))
     missing = sorted(set(CAMERA_KEYS) - set(d))
     if unknown or missing:

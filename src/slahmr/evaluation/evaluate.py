@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 
 from .. import InputError, artifacts
+from ..geometry import apply_similarity
 from .association import associate_keypoints
 from .body_size import height_errors
 from .cameras import camera_centres, camera_metrics
 from .joints import PROTOCOLS
-from .metrics import EVAL14_HIPS, apply_sim, flatten_matched, joint_metrics
+from .metrics import EVAL14_HIPS, flatten_matched, joint_metrics
 
 log = logging.getLogger(__name__)
 
@@ -323,7 +324,7 @@ def _evaluate_phase(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray, 
     for k, arr in (("w", jm.frame_w), ("wa", jm.frame_wa), ("pa", jm.frame_pa)):
         res.errors[k][flat.track, flat.frame] = 1000.0 * arr
     if jm.wa_transform is not None:
-        res.root[pm] = apply_sim(*jm.wa_transform, _root(pj)[pm])
+        res.root[pm] = apply_similarity(*jm.wa_transform, _root(pj)[pm])
     cm = _camera_part(ph, truth, jm, res, where)
     res.columns = _metric_columns(ph, jm, cm, int((gvm & ~pm).sum()), _height_columns(ph, truth, match))
     return res
@@ -344,7 +345,7 @@ def _camera_part(ph: PhasePrediction, truth: GroundTruth, jm, res: _PhaseResult,
     if cm.degenerate:
         res.flags.append("cam_degenerate")
     if jm.wa_transform is not None:
-        res.cam_centres = apply_sim(*jm.wa_transform, camera_centres(pR, pt))
+        res.cam_centres = apply_similarity(*jm.wa_transform, camera_centres(pR, pt))
     return cm
 
 

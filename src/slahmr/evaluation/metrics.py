@@ -21,32 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from ..geometry import umeyama
+from ..geometry import apply_similarity, umeyama
 
 # Positions of the right and left hip in the 14-joint evaluation order (both protocols)
 EVAL14_HIPS = (2, 3)
-
-
-def similarity(x: np.ndarray, y: np.ndarray, with_scale: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Umeyama similarity ``y ≈ s R x + t`` on numpy arrays (float64), batched.
-
-    Args:
-        x, y (...xPx3): corresponding points (source, target), at least 3 per batch element.
-        with_scale: fit ``s``; otherwise ``s = 1`` (rigid).
-    Returns:
-        ``s (...)``, ``R (...x3x3)``, ``t (...x3)``.
-    """
-    x, y = torch.from_numpy(np.asarray(x, np.float64)), torch.from_numpy(np.asarray(y, np.float64))
-    s, R, t = umeyama(x, y, with_scale=with_scale)
-    return s.numpy(), R.numpy(), t.numpy()
-
-
-def apply_sim(s: np.ndarray, R: np.ndarray, t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``s R x + t`` for points ``x`` (...xPx3) and a transform broadcast against the leading dims."""
-    s = np.asarray(s, np.float64)
-    return s[..., None, None] * np.einsum("...ij,...pj->...pi", R, x) + np.asarray(t)[..., None, :]
 
 
 @dataclass(frozen=True)
@@ -107,8 +86,8 @@ def align_first(pred: np.ndarray, gt: np.ndarray, n_align: int = 2) -> np.ndarra
     """
     if len(pred) < n_align:
         raise ValueError(f"W-MPJPE needs at least {n_align} evaluated frames, got {len(pred)}")
-    s, R, t = similarity(pred[:n_align].reshape(-1, 3), gt[:n_align].reshape(-1, 3))
-    return apply_sim(s, R, t, pred.reshape(-1, 3)).reshape(pred.shape)
+    s, R, t = umeyama(pred[:n_align].reshape(-1, 3), gt[:n_align].reshape(-1, 3))
+    return apply_similarity(s, R, t, pred.reshape(-1, 3)).reshape(pred.shape)
 
 
 def align_global(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -118,14 +97,14 @@ def align_global(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, tuple[np
         ``(aligned pred (NxJx3), (s, R, t))`` so callers can move other world points (camera
         centres, roots) into the ground-truth frame with the same transform.
     """
-    s, R, t = similarity(pred.reshape(-1, 3), gt.reshape(-1, 3))
-    return apply_sim(s, R, t, pred.reshape(-1, 3)).reshape(pred.shape), (s, R, t)
+    s, R, t = umeyama(pred.reshape(-1, 3), gt.reshape(-1, 3))
+    return apply_similarity(s, R, t, pred.reshape(-1, 3)).reshape(pred.shape), (s, R, t)
 
 
 def align_per_frame(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     """PA-MPJPE alignment: one similarity per frame over its J joints. (NxJx3) -> (NxJx3)."""
-    s, R, t = similarity(pred, gt)
-    return apply_sim(s, R, t, pred)
+    s, R, t = umeyama(pred, gt)
+    return apply_similarity(s, R, t, pred)
 
 
 def w_mpjpe(pred: np.ndarray, gt: np.ndarray, n_align: int = 2) -> float:
@@ -235,7 +214,7 @@ def joint_metrics(flat: Flattened, fps: float, n_align: int = 2) -> JointMetrics
     frame_wa = joint_errors(aligned, gt)
     frame_pa = joint_errors(align_per_frame(pred, gt), gt)
     centres = consecutive_triplets(flat.track, flat.person, flat.frame)
-    _, R_rigid, _ = similarity(pred.reshape(-1, 3), gt.reshape(-1, 3), with_scale=False)
+    _, R_rigid, _ = umeyama(pred.reshape(-1, 3), gt.reshape(-1, 3), with_scale=False)
     return JointMetrics(
         w_mpjpe=float(frame_w.mean()),
         wa_mpjpe=float(frame_wa.mean()),

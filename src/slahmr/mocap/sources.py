@@ -21,9 +21,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from .. import InputError
+from .._util import read_yaml
 from ..body.skeleton import SMPL_JOINTS
 
 CC_BY_NC = "CC BY-NC 4.0"
@@ -175,12 +174,7 @@ def detect(names: tuple[str, ...] | list[str], where: str = "") -> SourceSet:
 def load_joint_map(path: str | Path) -> SourceSet:
     """A user's source set from YAML: ``name, direct {smpl: source}, spine [..], unit_m, up, licence, attribution``."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except FileNotFoundError:
-        raise InputError(f"{path}: joint map not found") from None
-    except yaml.YAMLError as e:
-        raise InputError(f"{path}: not valid YAML: {e}") from None
+    raw = read_yaml(path, "joint map") or {}
     missing = [k for k in ("name", "direct", "spine", "unit_m", "licence") if k not in raw]
     if missing:
         raise InputError(f"{path}: joint map lacks {missing}")

@@ -72,10 +72,10 @@ class MotionVars:
     def tensors(self) -> list[Tensor]:
         return [getattr(self, k) for k in self.names()]
 
-    def detached(self) -> "MotionVars":
+    def detached(self) -> MotionVars:
         return MotionVars(**{k: getattr(self, k).detach().clone() for k in self.names()})
 
-    def leaves(self, opt_scale: bool) -> tuple["MotionVars", list[Tensor]]:
+    def leaves(self, opt_scale: bool) -> tuple[MotionVars, list[Tensor]]:
         """Fresh contiguous leaves and the list of those to optimise (``log_alpha`` if ``opt_scale``)."""
         v = MotionVars(**{k: getattr(self, k).detach().clone().contiguous() for k in self.names()})
         params = []

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from .. import InputError, artifacts
 from ..datasets.base import read_shot_idcs
-from ..importers import phalp, posetrack, track_preds
 from ..frames import regular_file
+from ..importers import phalp, posetrack, track_preds
 from ..importers.common import Detections, FrameMatcher, ImportLog, check_translations, shots_from_names
 
 

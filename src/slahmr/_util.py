@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
-import yaml
 from threadpoolctl import threadpool_limits
 
 from . import InputError
@@ -147,23 +146,6 @@ def progress(iterable: Iterable[T], desc: str, total: int | None = None, unit: s
             log.info("%s: %d/%d %s", desc, i, total, unit)
             last = time.monotonic()
         yield item
-
-
-def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> Any:
-    """The content of a YAML (or JSON) file, None for an empty one.
-
-    Raises:
-        ``error`` (default :class:`~slahmr.InputError`) naming the file (and ``what`` it should be)
-        when it is missing or not valid YAML.
-    """
-    error = error or InputError
-    path = Path(path)
-    try:
-        return yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{path}: {what} not found") from None
-    except yaml.YAMLError as e:
-        raise error(f"{path}: not valid YAML: {e}") from None
 
 
 def load_npz(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> dict[str, Any]:

@@ -11,6 +11,7 @@ import copy
 import difflib
 import functools
 import json
+import os
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -19,9 +20,25 @@ from typing import Any
 import jsonschema
 import yaml
 
-from . import ConfigError
-from ._util import read_yaml
+from . import ConfigError, InputError
 from .priors.resolve import check_priors
+
+
+def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> Any:
+    """The content of a YAML (or JSON) file, None for an empty one.
+
+    Raises:
+        ``error`` (default :class:`~slahmr.InputError`) naming the file (and ``what`` it should be)
+        when it is missing or not valid YAML.
+    """
+    error = error or InputError
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except yaml.YAMLError as e:
+        raise error(f"{path}: not valid YAML: {e}") from None
 
 
 @functools.cache

@@ -141,12 +141,9 @@ def partial_report(plan: Plan, dataset: str) -> Path | None:
     done = [p for p in wanted if Path(p).is_file()]
     if not done or len(done) == len(wanted):
         return None
-    from .evaluation.evaluate import (
-        ChunkEvaluation,  # lazy: only after a failed run; the evaluation imports torch, the Snakefile imports this module
-    )
-    from .evaluation.report import (
-        write_report,  # lazy: only after a failed run; the evaluation imports torch, the Snakefile imports this module
-    )
+    # lazy: only after a failed run (the evaluation imports torch; the Snakefile imports this module)
+    from .evaluation.evaluate import ChunkEvaluation
+    from .evaluation.report import write_report
 
     write_report([ChunkEvaluation.load(p) for p in done], plan.results_dir)
     print(f"slahmr: {dataset}: report from {len(done)} of {len(wanted)} chunks (the others failed): "

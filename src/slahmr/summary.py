@@ -13,8 +13,6 @@ from typing import Any
 import numpy as np
 
 from . import artifacts
-from .config import load_config
-from .pipeline import Plan
 
 CONF_EDGES = (0.0, 1e-9, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0 + 1e-9)
 CONF_LABELS = ("0", "<0.4", "0.4-0.5", "0.5-0.6", "0.6-0.7", "0.7-0.8", "0.8-0.9", "0.9-1")
@@ -88,6 +86,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    from .config import load_config  # lazy: with the pipeline (it imports cv2), `slahmr summary --help` stays fast
+    from .pipeline import Plan  # lazy: it imports cv2
+
     plan = Plan(load_config(args.config))
     seqs = plan.sequences(args.dataset)
     print(f"dataset {args.dataset} ({plan.adapter(args.dataset).type}): {len(seqs)} sequences")

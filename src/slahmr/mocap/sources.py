@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import InputError
-from .._util import read_yaml
 from ..body.skeleton import SMPL_JOINTS
+from ..config import read_yaml
 
 CC_BY_NC = "CC BY-NC 4.0"
 CMU_LICENCE = (

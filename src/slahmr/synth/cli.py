@@ -8,7 +8,6 @@ from pathlib import Path
 
 from .. import ConfigError
 from ..config import JSON_OPTION, parse_params_arg
-from .spec import PRESETS, SequenceSpec
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +51,8 @@ def run(args) -> int:
 
 
 def _preset_spec(text: str):
+    from .spec import PRESETS  # lazy: the spec imports numpy (`slahmr synth --help` stays fast)
+
     preset, _, name = text.partition("/")
     specs = {s.name: s for s in PRESETS.get(preset, ())}
     if preset not in PRESETS or name not in specs:
@@ -61,6 +62,8 @@ def _preset_spec(text: str):
 
 def spec_from_args(args):
     """The SequenceSpec of ``slahmr synth generate``'s arguments."""
+    from .spec import SequenceSpec  # lazy: the spec imports numpy
+
     base = _preset_spec(args.preset).to_dict() if args.preset else {}
     base.update(parse_params_arg(args.spec, "--spec"))
     for k in OPTIONS:
@@ -84,6 +87,8 @@ def _run_generate(args) -> int:
 
 def _run_demo(args) -> int:
     from .demo import generate  # lazy: the generator imports torch
+    from .spec import PRESETS, SequenceSpec  # lazy: the spec imports numpy
+
     if args.preset not in PRESETS:
         raise ConfigError(f"--preset {args.preset!r}: known presets {sorted(PRESETS)}")
     over = parse_params_arg(args.overrides, "--overrides")

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from conftest import REPO
-from slahmr import InputError
+from slahmr import ConfigError, InputError
 from slahmr.body import load_body_model
 from slahmr.cli import main
 from slahmr.config import step_params
@@ -190,7 +190,7 @@ def test_tiny_training_decreases_the_loss_and_is_deterministic(clips):
 
 def test_train_prior_command_writes_the_priors_with_their_records(store, tmp_path, capsys):
     out = tmp_path / "priors"
-    rc = main(["train-prior", str(store), "--out", str(out), "--params", json.dumps(TINY), "--seed", "3"])
+    rc = main(["train-prior", str(store), str(out), "--params", json.dumps(TINY), "--seed", "3"])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "one_step_joints_mm=" in text and "pose_energy_val_median=" in text
@@ -269,7 +269,7 @@ def test_shipped_priors_load_with_their_records():
     assert any("_walk_" in n for n in val) and any("_run_" in n for n in val) and any("turn" in n for n in val)
     assert set(val).isdisjoint(rec["split"]["train"]) and "131_01" in val
     assert resolve.prior_backends("motion", "open")[0] == ("anny",)
-    with pytest.raises(Exception, match="valid only with body.backend in \\['anny'\\]"):
+    with pytest.raises(ConfigError, match="valid only with body.backend in \\['anny'\\]"):
         resolve.check_prior_body({}, "smplh")
     total = sum(p.stat().st_size for p in SHIPPED.iterdir())
     assert total < 8_000_000, total
@@ -282,8 +282,8 @@ def test_shipped_priors_load_with_their_records():
 
 
 def test_standardized_training_folds_into_the_plain_model(clips):
-    from slahmr.priors.train import StandardizedHumor, delta_targets
     from slahmr.priors.humor import apply_delta
+    from slahmr.priors.train import StandardizedHumor, delta_targets
 
     tr = build_transitions(clips.clips, dtype=torch.float64)
     # the decoder output that maps x_prev onto x_next really does

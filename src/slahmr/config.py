@@ -11,6 +11,7 @@ import copy
 import difflib
 import functools
 import json
+import os
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -19,8 +20,25 @@ from typing import Any
 import jsonschema
 import yaml
 
-from . import ConfigError
+from . import ConfigError, InputError
 from .priors.resolve import check_priors
+
+
+def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> Any:
+    """The content of a YAML (or JSON) file, None for an empty one.
+
+    Raises:
+        ``error`` (default :class:`~slahmr.InputError`) naming the file (and ``what`` it should be)
+        when it is missing or not valid YAML.
+    """
+    error = error or InputError
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except yaml.YAMLError as e:
+        raise error(f"{path}: not valid YAML: {e}") from None
 
 
 @functools.cache
@@ -76,7 +94,7 @@ def _validate(instance: Any, sub_schema: dict, where: str) -> Any:
 def _describe(e: jsonschema.ValidationError) -> str:
     """One line for a schema error: what is wrong and what is allowed (no schema dump)."""
     if e.validator == "additionalProperties" and isinstance(e.instance, Mapping):
-        allowed = sorted((e.schema.get("properties") or {}))
+        allowed = sorted(e.schema.get("properties") or {})
         unknown = sorted(k for k in e.instance if k not in allowed)
         hints = [f"did you mean {m[0]!r} for {k!r}?" for k in unknown if (m := difflib.get_close_matches(str(k), allowed, 1))]
         return (f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
@@ -125,13 +143,7 @@ def _check_dataset_steps(config: Mapping[str, Any], ds: Mapping[str, Any], where
 
 
 def load_config(path: str | Path) -> dict:
-    path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: configuration file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    raw = read_yaml(path, "configuration file", ConfigError) or {}
     return validate_config(raw, str(path))
 
 
@@ -184,20 +196,26 @@ def _deep_merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict:
     return out
 
 
-def parse_params_arg(text: str | None) -> dict:
-    """``--params`` value: inline JSON, or ``@path`` to a JSON/YAML file."""
+PARAMS_FILE_SUFFIXES = (".json", ".yaml", ".yml")
+JSON_OPTION = "inline JSON, or a JSON/YAML file (@path, or a path ending in .json/.yaml/.yml)"  # the help of every JSON option
+
+
+def parse_params_arg(text: str | None, option: str = "--params") -> dict:
+    """The value of a JSON option of the CLI (``--params``, ``--body``, ``--priors``, ``--spec``...):
+    an inline JSON object, or a JSON/YAML file given as ``@path`` or as a path ending in
+    .json/.yaml/.yml. ``option`` names the option in error messages."""
     if not text:
         return {}
-    if text.startswith("@"):
-        p = Path(text[1:])
+    path = Path(text[1:]) if text.startswith("@") else Path(text) if text.lower().endswith(PARAMS_FILE_SUFFIXES) else None
+    if path is not None:
+        out = read_yaml(path, f"{option} file", ConfigError) or {}  # YAML reads JSON too
+        where = f"{option}: {path}"
+    else:
         try:
-            return yaml.safe_load(p.read_text()) or {}
-        except FileNotFoundError:
-            raise ConfigError(f"{p}: params file not found") from None
-    try:
-        out = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"--params is not valid JSON: {e}") from None
+            out = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"{option} is not valid JSON: {e}") from None
+        where = option
     if not isinstance(out, dict):
-        raise ConfigError("--params must be a JSON object")
+        raise ConfigError(f"{where} must be a JSON object (a mapping), got {type(out).__name__}")
     return out

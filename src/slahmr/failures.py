@@ -142,6 +142,7 @@ def partial_report(plan: Plan, dataset: str) -> Path | None:
     done = [p for p in wanted if Path(p).is_file()]
     if not done or len(done) == len(wanted):
         return None
+    # lazy: only after a failed run (the evaluation imports torch; the Snakefile imports this module)
     from .evaluation.evaluate import ChunkEvaluation
     from .evaluation.report import write_report
 

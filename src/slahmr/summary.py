@@ -86,8 +86,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from .config import load_config
-    from .pipeline import Plan
+    from .config import load_config  # lazy: with the pipeline (it imports cv2), `slahmr summary --help` stays fast
+    from .pipeline import Plan  # lazy: it imports cv2
 
     plan = Plan(load_config(args.config))
     seqs = plan.sequences(args.dataset)

@@ -29,10 +29,14 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
 from .. import InputError, artifacts
-from ..config import parse_params_arg
+from ..body import load_body_model
+from ..config import JSON_OPTION, parse_params_arg
 from ..frames import frame_paths
+from ..mocap.export import write_body_bvh
+from ..optim.floor import floor_from_vector  # the optimiser's torch stack (stage 3 floors)
 from .export import WORLD, make_world_results, shape_key, write_world_results
 from .gltf import ZUP_TO_GLTF, CameraTrack, MeshTrack, write_glb
 from .phases import PhaseData, available_phases, read_phase, read_stages
@@ -50,10 +54,6 @@ def stage_floor(art: artifacts.Artifact) -> tuple[np.ndarray, float] | None:
     without a floor (1, 2). Stage 3 stores ``floor_planes (F, 3)``; the first one is used."""
     if "floor_planes" not in art:
         return None
-    from ..optim.floor import (
-        floor_from_vector,  # the optimiser's torch stack, only for stage 3
-    )
-
     n, d = floor_from_vector(torch.as_tensor(np.asarray(art["floor_planes"], np.float64)[0]))
     return n.numpy(), float(d)
 
@@ -144,10 +144,6 @@ def write_phase_results(
 
 def write_bvh_files(d: PhaseData, world: BvhWorld, body, track_ids: Sequence[str], fps: float, out_dir: Path) -> list[Path]:
     """``bvh/<track>.bvh`` of every track with at least two frames, and ``bvh/world.json``."""
-    from scipy.spatial.transform import Rotation
-
-    from ..mocap.export import write_body_bvh
-
     shape = torch.as_tensor(d.params["shape"], dtype=torch.float64)
     with torch.no_grad():
         rest = body.rest_joints(shape).numpy()  # (B,22,3) model frame
@@ -238,8 +234,6 @@ def export_chunk(
 
     @functools.cache
     def get_body():  # loaded once, and only for the outputs that need it
-        from ..body import load_body_model
-
         m = (body if body is not None else load_body_model(body_cfg or {})).to(torch.float64)
         if getattr(m, "name", None) != art.attrs["body_backend"]:
             raise InputError(f"{art.path}: fitted with body model {art.attrs['body_backend']!r}, the export has {getattr(m, 'name', '?')!r}")
@@ -270,12 +264,12 @@ def export_chunk(
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--frames", required=True, help="frames.h5")
-    ap.add_argument("--stage1", required=True, help="stage1.h5")
+    ap.add_argument("frames", help="frames.h5 of the sequence")
+    ap.add_argument("stage1", help="stage1.h5 of the chunk")
+    ap.add_argument("out_dir", metavar="out-dir", help="output folder, results/<dataset>/<seq>/<chunk>")
     ap.add_argument("--stage2", help="stage2.h5 (if the chunk ran stage 2)")
     ap.add_argument("--stage3", help="stage3.h5 (if the chunk ran stage 3)")
-    ap.add_argument("--out-dir", required=True, help="results/<dataset>/<seq>/<chunk>")
-    ap.add_argument("--body", help="the body section as JSON (or @file)")
+    ap.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
     ap.add_argument(
         "--outputs", nargs="+", choices=OUTPUTS, default=list(DEFAULT_OUTPUTS),
         help=f"what to write (default: {' '.join(DEFAULT_OUTPUTS)}; glb: scene.glb with the people's meshes, docs/outputs.md)",
@@ -286,7 +280,7 @@ def add_arguments(ap) -> None:
 def run(args) -> int:
     paths = export_chunk(
         {"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3}, args.frames, args.out_dir,
-        body_cfg=parse_params_arg(args.body), outputs=args.outputs, glb_every=args.glb_every,
+        body_cfg=parse_params_arg(args.body, "--body"), outputs=args.outputs, glb_every=args.glb_every,
     )
     for p in paths:
         print(p)

@@ -16,9 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from .. import InputError, artifacts
-from ..config import parse_params_arg, section_params, step_params
+from ..body import load_body_model
+from ..body.smpl_body import SMPLBody
+from ..config import JSON_OPTION, parse_params_arg, section_params, step_params
+from ..datasets import get_adapter
 from .evaluate import ChunkEvaluation, EvalParams, GroundTruth, PhasePrediction, evaluate_chunk
 from .joints import eval14_from_smpl22, resolve_protocol
 from .phases import available_phases, read_phase, read_stages
@@ -51,8 +55,6 @@ def phase_predictions(
 
 def _h36m_from_params(params: Mapping[str, np.ndarray], body) -> np.ndarray:
     """H36M-14 joints (BxTx14x3) of a phase's body parameters (:class:`~.phases.PhaseData` ``params``)."""
-    import torch
-
     if body is None or not hasattr(body, "h36m_joints"):
         raise InputError("the h36m14 protocol needs the SMPL/SMPL-H body backend with body.h36m_regressor")
     t = lambda k: torch.as_tensor(params[k], dtype=torch.float64)  # noqa: E731
@@ -107,10 +109,6 @@ class GenderedSMPL:
         self._cache: dict[str, Any] = {}
 
     def _model(self, gender: str):
-        import torch
-
-        from ..body.smpl_body import SMPLBody
-
         g = gender if gender in self.paths else "neutral"
         if g not in self.paths:
             raise InputError(f"ground truth needs the {gender} SMPL model: set steps.evaluate.gt_smpl_models.{gender}")
@@ -119,12 +117,10 @@ class GenderedSMPL:
         return self._cache[g]
 
     def _run(self, smpl, fn: str) -> np.ndarray:
-        import torch
-
         out = []
         for p, gender in enumerate(smpl.genders):
             m = self._model(gender)
-            t = lambda a: torch.as_tensor(np.asarray(a[p]), dtype=torch.float64)  # noqa: E731
+            t = lambda a, p=p: torch.as_tensor(np.asarray(a[p]), dtype=torch.float64)  # noqa: E731
             with torch.no_grad():
                 out.append(getattr(m, fn)(t(smpl.root_orient), t(smpl.pose_body), t(smpl.trans), t(smpl.betas)).numpy())
         return np.stack(out)
@@ -149,18 +145,12 @@ def evaluate_files(
     body_cfg: Mapping[str, Any] | None = None,
 ) -> ChunkEvaluation:
     """Evaluate one chunk and write ``evaluate.h5``. ``stages``: stage name -> artifact path."""
-    import torch
-
-    from ..datasets import get_adapter
-
     torch.set_num_threads(1)  # tiny Umeyama fits: threading only adds synchronisation
     p = step_params("evaluate", params)
     body_p = section_params("body", body_cfg or {})
     protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
     body = None
     if protocol == "h36m14":
-        from ..body import load_body_model
-
         body = load_body_model(body_p)
     arts = read_stages(stages)
     fr = artifacts.read(frames, "frames")
@@ -187,24 +177,24 @@ def evaluate_files(
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--dataset-spec", required=True, help="the dataset's config entry as JSON (or @file)")
-    ap.add_argument("--seq", required=True)
-    ap.add_argument("--chunk", required=True)
-    ap.add_argument("--frames", required=True, help="frames.h5")
-    ap.add_argument("--keypoints", required=True, help="keypoints.h5")
-    ap.add_argument("--stage1", required=True)
-    ap.add_argument("--stage2")
-    ap.add_argument("--stage3")
-    ap.add_argument("--out", required=True, help="evaluate.h5")
-    ap.add_argument("--params", help="steps.evaluate as JSON (or @file)")
-    ap.add_argument("--body", help="the body section as JSON (or @file)")
+    ap.add_argument("frames", help="frames.h5 of the sequence")
+    ap.add_argument("keypoints", help="keypoints.h5 of the sequence")
+    ap.add_argument("stage1", help="stage1.h5 of the chunk")
+    ap.add_argument("out", help="output evaluate.h5")
+    ap.add_argument("--stage2", help="stage2.h5 (if the chunk ran stage 2)")
+    ap.add_argument("--stage3", help="stage3.h5 (if the chunk ran stage 3)")
+    ap.add_argument("--dataset-spec", required=True, help=f"the dataset's configuration entry (name, kind, root...): {JSON_OPTION}")
+    ap.add_argument("--seq", required=True, help="sequence name (its ground truth is looked up in the dataset)")
+    ap.add_argument("--chunk", required=True, help="chunk name: all | <start>-<end> | shot-<k>")
+    ap.add_argument("--params", help=f"steps.evaluate parameters: {JSON_OPTION}")
+    ap.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
 
 
 def run(args) -> int:
     ev = evaluate_files(
-        dataset_spec=parse_params_arg(args.dataset_spec), seq=args.seq, chunk=args.chunk, frames=args.frames,
+        dataset_spec=parse_params_arg(args.dataset_spec, "--dataset-spec"), seq=args.seq, chunk=args.chunk, frames=args.frames,
         keypoints=args.keypoints, stages={"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3},
-        out=args.out, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body),
+        out=args.out, params=parse_params_arg(args.params), body_cfg=parse_params_arg(args.body, "--body"),
     )
     for r in ev.rows:
         print(f"{r['phase']}: W-MPJPE={r.get('w_mpjpe_mm', float('nan')):.1f} WA-MPJPE={r.get('wa_mpjpe_mm', float('nan')):.1f} "

@@ -9,7 +9,7 @@ import time
 from typing import Any
 
 from .. import ConfigError
-from ..config import parse_params_arg, step_params
+from ..config import JSON_OPTION, parse_params_arg, step_params
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +25,7 @@ def body_spec(text: str | None) -> dict[str, Any] | str:
         return text
     if text in ("anny", "smplh", "smpl"):
         return {"backend": text}
-    return parse_params_arg(text)
+    return parse_params_arg(text, "--body")
 
 
 def load_body_model(spec: dict[str, Any] | str):
@@ -37,7 +37,7 @@ def load_body_model(spec: dict[str, Any] | str):
             return getattr(importlib.import_module(mod), cls)()
         except (ImportError, AttributeError) as e:
             raise ConfigError(f"body model {spec!r}: cannot import it: {e}") from None
-    from ..body import load_body_model as load
+    from ..body import load_body_model as load  # lazy: the body models import torch
 
     return load({**spec, "dtype": "float64"})
 
@@ -47,8 +47,8 @@ def add_arguments(p) -> None:
     imp = sub.add_parser("import", help="retarget BVH files / folders or AMASS .npz to the body model -> a clip store")
     imp.add_argument("sources", nargs="+", help="BVH files, folders of them (searched recursively), or AMASS .npz files")
     imp.add_argument("out", help="the clip store to write (.h5)")
-    imp.add_argument("--params", help="steps.mocap parameters: inline JSON or @file (JSON/YAML)")
-    imp.add_argument("--body", help="the body model: a backend name, a `body:` section as JSON or @file, or module:Class (default: anny)")
+    imp.add_argument("--params", help=f"steps.mocap parameters: {JSON_OPTION}")
+    imp.add_argument("--body", help=f"the body model: a backend name, module:Class, or a `body:` section as {JSON_OPTION} (default: anny)")
     imp.add_argument("--source-body", help="the body model that computes AMASS joints, same forms as --body (SMPL-H: a smplh section)")
     imp.add_argument("--joint-map", help="YAML joint map for a skeleton that is not built in (docs/mocap.md)")
     imp.add_argument("--limit", type=int, help="only the first N files (a quick check)")
@@ -71,11 +71,11 @@ def run(args) -> int:
 
 
 def _run_import(args) -> int:
-    import torch
+    import torch  # lazy: torch only for the sub-command that needs it (`slahmr mocap --help` stays fast)
 
-    from .importer import find_sources, import_files
-    from .sources import load_joint_map
-    from .store import write_store
+    from .importer import find_sources, import_files  # lazy: the importer imports torch
+    from .sources import load_joint_map  # lazy: the sources import torch
+    from .store import write_store  # lazy: the store imports torch
 
     torch.set_num_threads(max(1, args.threads))
     params = step_params("mocap", parse_params_arg(args.params))
@@ -111,7 +111,7 @@ def _run_import(args) -> int:
 
 
 def _run_plot(args) -> int:
-    from .plot import plot_frame
+    from .plot import plot_frame  # lazy: the plot imports torch and matplotlib
 
     out = plot_frame(args.store, args.clip, args.frame, args.out)
     print(f"wrote {out}")
@@ -119,11 +119,11 @@ def _run_plot(args) -> int:
 
 
 def _run_export(args) -> int:
-    import torch
+    import torch  # lazy: torch only for the sub-command that needs it
 
-    from .export import write_body_bvh
-    from .ik import rest_joints
-    from .store import read_store
+    from .export import write_body_bvh  # lazy: the exporter imports torch
+    from .ik import rest_joints  # lazy: the IK imports torch
+    from .store import read_store  # lazy: the store imports torch
 
     store = read_store(args.store)
     c = store.clip(args.clip)

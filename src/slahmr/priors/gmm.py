@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from .. import InputError
 from .._util import single_threaded_blas
 from . import _io
+from .state import INIT_STATE_DIM
 
 log = logging.getLogger(__name__)
 
@@ -256,7 +257,7 @@ def fit_gmm(
     resp[np.arange(X.shape[0]), labels] = 1.0
     weights, means, covs = _m_step(X, resp, reg_covar)
     ll, converged, it = -np.inf, False, 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the last `it` is the iteration count reported after the loop)
         new_ll, log_resp = _e_step(X, weights, means, covs)
         weights, means, covs = _m_step(X, np.exp(log_resp), reg_covar)
         if abs(new_ll - ll) < tol:
@@ -275,7 +276,5 @@ def fit_gmm(
 
 def load_init_gmm(path: str | Path) -> tuple[GaussianMixture, dict]:
     """The initial-state GMM over the 138-d init-state features (official ``prior_gmm.npz`` or ours)."""
-    from .state import INIT_STATE_DIM
-
     gmm, _, meta = load_gmm(path, dim=INIT_STATE_DIM, what="initial-state GMM")
     return gmm, meta

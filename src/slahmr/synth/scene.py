@@ -30,6 +30,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import skimage.data
+from PIL import Image
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +71,7 @@ class Texture:
     levels: tuple[np.ndarray, ...]
 
     @classmethod
-    def from_image(cls, image: np.ndarray) -> "Texture":
+    def from_image(cls, image: np.ndarray) -> Texture:
         """Build the pyramid (Gaussian ``pyrDown``) down to a few pixels. ``image`` (H,W,3) uint8 RGB."""
         image = np.ascontiguousarray(image, dtype=np.uint8)
         if image.ndim != 3 or image.shape[2] != 3:
@@ -91,9 +93,6 @@ class Texture:
 @functools.cache
 def _photos() -> tuple[np.ndarray, ...]:
     """The bundled scikit-image photographs as RGB uint8 arrays (grey ones replicated)."""
-    import skimage.data
-    from PIL import Image
-
     root = Path(skimage.data.__file__).parent
     out = []
     for name in PHOTOS:

@@ -160,9 +160,8 @@ class _Art(dict):
 
 def test_tracking_rows_on_a_camera_jump_need_the_fits_alpha():
     # the camera slides 1 m sideways between frames 9 and 10, SfM translations are 4 units per metre
-    from test_frontend_associate import scene, still
-
     from slahmr.frontend.metrics import sequence_tracking
+    from test_frontend_associate import scene, still
 
     T = 20
     people = np.zeros((2, T, 3))

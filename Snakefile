@@ -5,7 +5,7 @@
 # `slahmr.pipeline.Plan` for sequences, chunks, paths and parameters.
 #
 # Layout:  {work_dir}/{dataset}/{seq}/frames.h5 (+ frames/), tracks.h5, keypoints.h5
-#          {work_dir}/{dataset}/{seq}/{chunk}/<step>.h5
+#          {work_dir}/{dataset}/{seq}/{chunk}/<step>.h5   {work_dir}/{dataset}/{seq}/stitch.h5 (long videos)
 #          {work_dir}/logs/...  {work_dir}/benchmarks/...   {results_dir}/{dataset}/...
 
 from snakemake.utils import min_version
@@ -32,6 +32,7 @@ include: "workflow/rules/keypoints.smk"
 include: "workflow/rules/mocap.smk"
 include: "workflow/rules/cameras.smk"
 include: "workflow/rules/fit.smk"
+include: "workflow/rules/stitch.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/export.smk"
 include: "workflow/rules/report.smk"

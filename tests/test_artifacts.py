@@ -202,4 +202,4 @@ def test_schemas_register_in_docs_order_whichever_module_is_imported_first(first
     code = (f"import {first}\nfrom slahmr import artifacts\n"
             "print(','.join(artifacts.schemas()), artifacts.CAMERA_STATUS[0], artifacts.get_schema('tracks').version)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["frames,tracks,keypoints,cameras,evaluate,mocap,synth_skeletons,stage1,stage2,stage3", "registered", "2"]
+    assert out == ["frames,tracks,keypoints,cameras,evaluate,mocap,synth_skeletons,stage1,stage2,stage3,stitch", "registered", "2"]

@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "keypoints": ("slahmr.keypoints.cli", "2D keypoints per track and frame (import or ONNX detector) -> keypoints.h5"),
     "cameras": ("slahmr.cameras.step", "relative cameras of a chunk (SfM with people masked, or import) -> cameras.h5"),
     "fit": ("slahmr.optim.cli", "optimisation stage 1 (root), 2 (smooth) or 3 (motion prior) of one chunk -> stage<N>.h5"),
+    "stitch": ("slahmr.stitch.step", "the windows of a long sequence joined into one world, scale and floor -> stitch.h5"),
     "evaluate": ("slahmr.evaluation.run", "metrics of every phase of one chunk against its ground truth -> evaluate.h5"),
     "export": ("slahmr.evaluation.export_cli", "world_results.npz per phase, BVH and the overlay video of one chunk"),
     "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),

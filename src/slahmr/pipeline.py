@@ -9,11 +9,13 @@ Artifact layout under ``work_dir``::
     {work}/{dataset}/{seq}/frames.h5           + frames/   (per sequence)
     {work}/{dataset}/{seq}/tracks.h5, keypoints.h5          (per sequence)
     {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
+    {work}/{dataset}/{seq}/stitch.h5                        (a windowed sequence's windows joined)
     {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,11 +26,14 @@ from . import ConfigError, InputError
 from ._util import canonical_json
 from .config import dataset_step_params, step_params, validate_config
 from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
+from .datasets.base import window_chunk_names
 
 PER_SEQUENCE_STEPS = ("frames", "tracks", "keypoints")
 PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
 FIT_STAGES = (1, 2, 3)  # the stages the default run fits
 EXPORT_PHASES = ("init", "stage1", "stage2", "stage3")
+
+log = logging.getLogger(__name__)
 
 
 class Plan:
@@ -41,6 +46,10 @@ class Plan:
             if spec["name"] in self.adapters:
                 raise ConfigError(f"dataset name {spec['name']!r} is used twice")
             self.adapters[spec["name"]] = get_adapter(spec)
+        w = self.config["windows"]
+        if w["size"] and not w["overlap"] < w["size"]:
+            raise ConfigError(f"windows: overlap ({w['overlap']}) must be less than size ({w['size']}); size null or 0 turns windows off")
+        self._unwindowed: set[str] = set()
 
     # ---- discovery ------------------------------------------------------------------------
 
@@ -60,8 +69,48 @@ class Plan:
         return self.adapter(dataset).sequence(seq)
 
     def chunks(self, dataset: str, seq: str) -> list[str]:
+        """The sequence's chunks: the adapter's, or, for a long sequence that is one chunk (``all``
+        or a single shot), its overlapping windows (:meth:`windows`)."""
         a = self.adapter(dataset)
-        return a.chunks(a.sequence(seq))
+        return self.windows(dataset, seq) or a.chunks(a.sequence(seq))
+
+    def windows(self, dataset: str, seq: str) -> list[str]:
+        """The window chunks of a long sequence (``windows`` of the config; docs/long_videos.md):
+        ``["0-300", "250-550", ...]``, or [] when the sequence is not windowed (windows off, it fits
+        one window, the adapter chunks it itself, or its frame count is unknown before frames.h5)."""
+        w = self.config["windows"]
+        if not w["size"]:
+            return []
+        a = self.adapter(dataset)
+        own = a.chunks(a.sequence(seq))
+        if len(own) != 1 or not (own[0] == "all" or own[0].startswith("shot-")):
+            return []  # chunked by the dataset (fixed chunks, several shots): those are the units
+        n = self.planned_frames(dataset, seq)
+        if n is None:
+            if seq not in self._unwindowed:
+                self._unwindowed.add(seq)
+                log.warning("dataset %r, sequence %r: frame count unknown before frame extraction (a video, a resampled "
+                            "fps or a time range): not cut into windows (docs/long_videos.md)", dataset, seq)
+            return []
+        names = window_chunk_names(n, w["size"], w["overlap"])
+        return [] if names == ["all"] else names
+
+    def planned_frames(self, dataset: str, seq: str) -> int | None:
+        """The number of frames frames.h5 will hold, when the plan can know it: an image folder (or
+        synth) sequence of known length whose frames step keeps every frame (``fps`` null or the
+        sequence's, ``start``/``end`` null or indices); None otherwise."""
+        s = self.sequence(dataset, seq)
+        p = dataset_step_params(self.config, "frames", dataset)
+        if s.n_frames is None or (p["fps"] is not None and (s.fps is None or float(p["fps"]) < float(s.fps))):
+            return None
+        if any(isinstance(p[k], str) for k in ("start", "end")):
+            return None  # a time range
+        start = int(p["start"] or 0)
+        end = s.n_frames if p["end"] is None else min(int(p["end"]), s.n_frames)
+        return max(0, end - start)
+
+    def is_windowed(self, dataset: str, seq: str) -> bool:
+        return bool(self.windows(dataset, seq))
 
     # ---- paths ----------------------------------------------------------------------------
 
@@ -86,8 +135,8 @@ class Plan:
 
     def final_targets(self) -> list[str]:
         """The default run's targets, per dataset: the report (``results/<dataset>/metrics.md``) when
-        sequences have ground truth, and the exports of every chunk of every sequence with a tracker
-        output; frames.h5 of sequences without one (slahmr imports PHALP / 4D-Humans results, it does
+        sequences have ground truth, the exports of every chunk of every sequence with a tracker
+        output and the stitch of every windowed one; frames.h5 of sequences without one (slahmr imports PHALP / 4D-Humans results, it does
         not run a tracker)."""
         out = []
         for ds in self.datasets():
@@ -99,9 +148,20 @@ class Plan:
                 for c in self.chunks(ds, s.name):
                     out.append(self.export_marker(ds, s.name, c))
                     evaluated |= self.has_ground_truth(ds, s.name)
+                if self.is_windowed(ds, s.name):
+                    out.append(self.stitch_target(ds, s.name))
             if evaluated:
                 out.append(self.report_target(ds))
         return out
+
+    def stitch_target(self, dataset: str, seq: str) -> str:
+        """``{work}/{dataset}/{seq}/stitch.h5``: the windows of a long sequence joined (docs/long_videos.md)."""
+        return str(self.work_dir / dataset / seq / "stitch.h5")
+
+    def stitch_windows(self, dataset: str, seq: str) -> dict[str, str]:
+        """The stitch rule's inputs: window chunk -> its last stage's artifact (in frame order)."""
+        last = f"stage{FIT_STAGES[-1]}"
+        return {c: self.artifact(last, dataset, seq, c) for c in self.windows(dataset, seq)}
 
     def export_dir(self, dataset: str, seq: str, chunk: str) -> str:
         return str(self.results_dir / dataset / seq / chunk)

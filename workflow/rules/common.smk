@@ -185,6 +185,17 @@ def export_inputs(wildcards):
     return out
 
 
+def stitch_inputs(wildcards):
+    """The last stage's artifact of every window of a long sequence (slahmr.pipeline.Plan.stitch_windows)."""
+    return list(PLAN.stitch_windows(wildcards.dataset, wildcards.seq).values())
+
+
+def stitch_window_args(wildcards):
+    """``--window <chunk>=<path> ...`` of the windows, shell-quoted."""
+    wins = PLAN.stitch_windows(wildcards.dataset, wildcards.seq)
+    return " ".join(f"--window {shlex.quote(f'{c}={p}')}" for c, p in wins.items())
+
+
 def report_inputs(wildcards):
     return PLAN.evaluated_chunks(wildcards.dataset)
 

@@ -146,6 +146,33 @@ def fixed_chunk_names(n_frames: int, size: int = 100, short_sequences: str = "sk
     return [f"{s}-{e}" for s, e in ch]
 
 
+def window_chunks(n_frames: int, size: int, overlap: int) -> list[tuple[int, int]]:
+    """Overlapping windows of a long sequence: ``[k (size - overlap), k (size - overlap) + size)``,
+    the last one shifted back to end at ``n_frames`` (so every window has ``size`` frames and
+    consecutive windows share at least ``overlap``). A sequence of ``n_frames <= size`` is one
+    window ``(0, n_frames)``.
+
+    >>> window_chunks(1000, 300, 50)
+    [(0, 300), (250, 550), (500, 800), (700, 1000)]
+    """
+    n, size, overlap = int(n_frames), int(size), int(overlap)
+    if not 0 < overlap < size:
+        raise ConfigError(f"windows: overlap must be at least 1 and less than size, found size {size}, overlap {overlap}")
+    if n <= size:
+        return [(0, n)]
+    step = size - overlap
+    starts = list(range(0, n - size, step)) + [n - size]
+    return [(s, s + size) for s in starts]
+
+
+def window_chunk_names(n_frames: int, size: int, overlap: int) -> list[str]:
+    """``["0-300", "250-550", ...]``: :func:`window_chunks` as chunk names; ``["all"]`` for a
+    sequence that fits one window."""
+    if int(n_frames) <= int(size):
+        return ["all"]
+    return [f"{s}-{e}" for s, e in window_chunks(n_frames, size, overlap)]
+
+
 def read_shot_idcs(path: Path) -> dict[str, int]:
     """A ``shot_idcs`` JSON: ``{frame file name: shot index}``. Raises InputError on bad content."""
     try:

@@ -48,6 +48,35 @@ properties:
       cameras: {$ref: "#/$defs/cameras"}
       train_prior: {$ref: "#/$defs/train_prior"}
   priors: {$ref: "#/$defs/priors"}
+  windows:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      Long videos (docs/long_videos.md): a sequence longer than `size` frames (of frames.h5) is cut
+      into overlapping windows, chunks "0-300", "250-550", ..., each fitted like a chunk (cameras,
+      stages 1-3: bounded memory per job), then joined by the stitch step into one world, one scale
+      and one floor (stitch.h5). Only for sequences that are one chunk ("all", or a single shot) and
+      whose frame count is known when the workflow is built (image folders, synth; not a video, a
+      resampled fps or a time range); others run as one chunk, with a warning.
+    properties:
+      size:
+        type: [integer, "null"]
+        minimum: 0
+        default: 300
+        description: frames per window; null or 0 turns windows off (one chunk, as before)
+      overlap:
+        type: integer
+        minimum: 1
+        default: 50
+        description: frames shared by consecutive windows (at least this many; the last window ends at the sequence's end); must be less than size
+      align:
+        enum: [joints, cameras]
+        default: joints
+        description: >
+          what the stitch aligns consecutive windows on, over their shared frames: the people's 22
+          joints (default: well spread in 3D even for a camera held still) or the cameras' centres
+          (degenerate when the camera barely moves); both residuals are recorded in stitch.h5
   mocap:
     type: object
     default: {}

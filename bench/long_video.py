@@ -1,0 +1,128 @@
+"""Long videos: one synthetic sequence at 100, 300 and 1,000 frames through the pipeline, windows on.
+
+    nice -n 10 python bench/long_video.py [--frames 100 300 1000] [--work /tmp/slahmr-long] [--cores 2] [--fast]
+
+Writes a config with one ``synth`` dataset holding the same spec (1 person, ``walk`` camera,
+seed 1) at each length, ``windows: {size: 300, overlap: 50}`` (the defaults), and runs
+``snakemake --cores N`` per length, in order, to the last stage of every chunk, its evaluation
+and, for a windowed sequence, ``stitch.h5`` (exports and the report are left out: their cost
+does not depend on the windows). ``--fast`` sets ``steps.fit.stage3.mode: fast``.
+
+Prints one row per length: chunks, wall time of the run, the summed job seconds and per 100
+frames (Snakemake's benchmark files: ``s``), the largest ``max_rss`` of any job (and of which
+step), and for windowed runs the stitch's figures (per-window α, scale spread, alignment RMS,
+floor offsets) and the W-MPJPE of the stitched sequence against the ground truth beside the
+per-window evaluations (:func:`slahmr.stitch.evaluate.evaluate_stitched`). Writes
+``results.json`` under ``--work``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from slahmr.pipeline import Plan  # noqa: E402
+
+SPEC = {"people": 1, "camera": "walk", "seed": 1}
+
+
+def config(work: Path, frames: list[int], fast: bool) -> dict:
+    specs = [{"name": f"walk{n}", "frames": n, **SPEC} for n in frames]
+    cfg = {
+        "work_dir": str(work / "work"),
+        "results_dir": str(work / "results"),
+        "datasets": [{"name": "long", "type": "synth", "root": str(work / "work" / "synth" / "long"),
+                      "options": {"preset": "none", "specs": specs}}],
+        "windows": {"size": 300, "overlap": 50},
+    }
+    if fast:
+        cfg["steps"] = {"fit": {"stage3": {"mode": "fast"}}}
+    return cfg
+
+
+def benchmarks(bench_dir: Path) -> list[dict]:
+    """Every Snakemake benchmark file under ``bench_dir``: step, chunk, s, max_rss (MB)."""
+    rows = []
+    for p in sorted(bench_dir.rglob("*.tsv")):
+        with p.open() as f:
+            r = next(csv.DictReader(f, delimiter="\t"))
+        rel = p.relative_to(bench_dir).parts
+        rows.append({"step": p.stem, "chunk": rel[1] if len(rel) > 2 else "", "s": float(r["s"]),
+                     "max_rss_mb": float(r["max_rss"]) if r["max_rss"] not in ("", "NA", "-") else float("nan")})
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, nargs="+", default=[100, 300, 1000])
+    ap.add_argument("--work", type=Path, default=Path("/tmp/slahmr-long"))
+    ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument("--fast", action="store_true", help="stage 3 in fast mode")
+    args = ap.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    cfg = config(args.work.resolve(), args.frames, args.fast)
+    cfg_path = args.work / "config.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    plan = Plan(yaml.safe_load(cfg_path.read_text()))
+    results = []
+    out_json = args.work / "results.json"
+    for n in args.frames:
+        seq = f"walk{n}"
+        chunks = plan.chunks("long", seq)
+        targets = [plan.artifact("evaluate", "long", seq, c) for c in chunks]
+        if plan.is_windowed("long", seq):
+            targets.append(plan.stitch_target("long", seq))
+        t0 = time.time()
+        r = subprocess.run([sys.executable, "-m", "snakemake", *targets, "--cores", str(args.cores), "--configfile", str(cfg_path)],
+                           cwd=REPO, capture_output=True, text=True)  # fmt: skip
+        wall = time.time() - t0
+        (args.work / f"snakemake_{seq}.log").write_text(r.stdout + r.stderr)
+        rows = benchmarks(Path(cfg["work_dir"]) / "benchmarks" / "long" / seq)
+        total = sum(x["s"] for x in rows if x["step"] != "synth")
+        peak = max(rows, key=lambda x: x["max_rss_mb"]) if rows else {"max_rss_mb": float("nan"), "step": "", "chunk": ""}
+        per_step: dict[str, float] = {}
+        for x in rows:
+            per_step[x["step"]] = per_step.get(x["step"], 0.0) + x["s"]
+        res = {"frames": n, "chunks": chunks, "rc": r.returncode, "wall_s": round(wall, 1), "job_s": round(total, 1),
+               "job_s_per_100": round(100 * total / n, 1), "peak_rss_mb": peak["max_rss_mb"],
+               "peak_job": f"{peak['step']} {peak['chunk']}".strip(), "step_s": {k: round(v, 1) for k, v in per_step.items()},
+               "jobs": rows}  # fmt: skip
+        if r.returncode == 0 and plan.is_windowed("long", seq):
+            res["stitch"] = stitch_summary(plan, seq)
+        results.append(res)
+        out_json.write_text(json.dumps(results, indent=1))
+        print(json.dumps({k: v for k, v in res.items() if k != "jobs"}), flush=True)
+        if r.returncode != 0:
+            print(r.stderr[-3000:], file=sys.stderr)
+    return 0 if all(x["rc"] == 0 for x in results) else 1
+
+
+def stitch_summary(plan: Plan, seq: str) -> dict:
+    from slahmr import artifacts
+
+    a = artifacts.read(plan.stitch_target("long", seq), "stitch")
+    r = lambda k, d=4: [round(float(v), d) for v in a[k]]  # noqa: E731
+    out = {k: r(k) for k in ("window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m",
+                             "camera_rms_m", "floor_offset_m", "floor_angle_deg")}  # fmt: skip
+    out.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m", "align")})
+    try:
+        from slahmr.stitch.evaluate import evaluate_stitched
+
+        out["metrics"] = evaluate_stitched(plan, "long", seq)
+    except ImportError:
+        pass
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,24 @@
+rule stitch:
+    """The windows of a long sequence (config `windows`) joined into one world, scale and floor -> stitch.h5 (docs/long_videos.md)."""
+    input:
+        frames=f"{WORK}/{{dataset}}/{{seq}}/frames.h5",
+        windows=stitch_inputs,
+    output:
+        f"{WORK}/{{dataset}}/{{seq}}/stitch.h5",
+    params:
+        windows=stitch_window_args,
+        stage=LAST_STAGE,
+        align=config["windows"]["align"],
+    log:
+        f"{LOGS}/{{dataset}}/{{seq}}/stitch.log",
+    benchmark:
+        f"{BENCH}/{{dataset}}/{{seq}}/stitch.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    conda:
+        ENV
+    shell:
+        "slahmr stitch --frames {input.frames:q} {params.windows} --stage {params.stage} --align {params.align} "
+        "--out {output:q} 2> {log:q}"

@@ -74,8 +74,8 @@ def main() -> int:
     cfg_path = args.work / "config.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     plan = Plan(yaml.safe_load(cfg_path.read_text()))
-    results = []
-    out_json = args.work / "results.json"
+    out_json = args.work / "results.json"  # rows of earlier runs into the same --work are kept (other lengths)
+    results = [r for r in json.loads(out_json.read_text()) if r["frames"] not in args.frames] if out_json.is_file() else []
     for n in args.frames:
         seq = f"walk{n}"
         chunks = plan.chunks("long", seq)
@@ -115,12 +115,14 @@ def stitch_summary(plan: Plan, seq: str) -> dict:
     out = {k: r(k) for k in ("window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m",
                              "camera_rms_m", "floor_offset_m", "floor_angle_deg")}  # fmt: skip
     out.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m", "align")})
-    try:
-        from slahmr.stitch.evaluate import evaluate_stitched
+    from slahmr.stitch.evaluate import evaluate_stitched
 
-        out["metrics"] = evaluate_stitched(plan, "long", seq)
-    except ImportError:
-        pass
+    ev = evaluate_stitched(plan.stitch_target("long", seq), plan.artifact("frames", "long", seq), plan.artifact("keypoints", "long", seq),
+                           dataset_spec=plan.adapter("long").spec, seq=seq)  # fmt: skip
+    scalars = lambda row: {k: v for k, v in row.items() if isinstance(v, (int, float, str))}  # noqa: E731
+    out["stitched_metrics"] = scalars(ev.rows[-1])
+    out["window_metrics"] = {c: scalars(artifacts.read(plan.artifact("evaluate", "long", seq, c), "evaluate").attrs["rows"][-1])
+                             for c in plan.chunks("long", seq)}  # the last stage's row of each window's evaluate.h5
     return out
 
 

@@ -149,7 +149,7 @@ def test_longvideo_stitch_recovers_the_world(align):
     np.testing.assert_allclose(d["align_rms_m"], 0.0, atol=1e-6)
     np.testing.assert_allclose(d["floor_offset_m"], 0.0, atol=1e-6)
     np.testing.assert_allclose(d["floor_angle_deg"], 0.0, atol=1e-4)
-    np.testing.assert_allclose(d["floor_plane"], truth["floor"], atol=1e-9)  # the first window's floor
+    np.testing.assert_allclose(d["floor_planes"][0], truth["floor"], atol=1e-9)  # the first window's floor
     assert w_mpjpe(d["joints"].reshape(-1, 22, 3), truth["joints"].reshape(-1, 22, 3)) < 1e-6  # m, whole sequence
 
 
@@ -265,6 +265,6 @@ def test_longvideo_stitch_step_writes_the_artifact(tmp_path):
     assert a.attrs["flags"] == ["0-70: test_flag", "50-120: test_flag"]
     assert set(a.provenance["inputs"]) == {"frames", "window_0-70", "window_50-120"}
     np.testing.assert_allclose(a["joints"], truth["joints"], atol=1e-4)  # float32 storage
-    assert "floor_plane" not in a.data and np.isnan(a["floor_offset_m"]).all()
+    assert "floor_planes" not in a.data and np.isnan(a["floor_offset_m"]).all()
     with pytest.raises(InputError, match="uncovered"):
         stitch_files([("0-70", paths[0]), ("50-120", paths[1])], _write_frames(tmp_path / "f130.h5", 130), tmp_path / "x.h5", stage="stage2")

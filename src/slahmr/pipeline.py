@@ -149,7 +149,7 @@ class Plan:
                     out.append(self.export_marker(ds, s.name, c))
                     evaluated |= self.has_ground_truth(ds, s.name)
                 if self.is_windowed(ds, s.name):
-                    out.append(self.stitch_target(ds, s.name))
+                    out += [self.stitch_target(ds, s.name), self.stitch_export_marker(ds, s.name)]
             if evaluated:
                 out.append(self.report_target(ds))
         return out
@@ -157,6 +157,11 @@ class Plan:
     def stitch_target(self, dataset: str, seq: str) -> str:
         """``{work}/{dataset}/{seq}/stitch.h5``: the windows of a long sequence joined (docs/long_videos.md)."""
         return str(self.work_dir / dataset / seq / "stitch.h5")
+
+    def stitch_export_marker(self, dataset: str, seq: str) -> str:
+        """The stitched sequence's main export, ``results/<dataset>/<seq>/stitched/world_results_stage3.npz``
+        (beside it ``bvh/`` and ``camera.glb``; the stitch rule writes them with stitch.h5)."""
+        return str(self.results_dir / dataset / seq / "stitched" / f"world_results_stage{FIT_STAGES[-1]}.npz")
 
     def stitch_windows(self, dataset: str, seq: str) -> dict[str, str]:
         """The stitch rule's inputs: window chunk -> its last stage's artifact (in frame order)."""

@@ -26,7 +26,7 @@ STITCH = Schema(
     "lies from it). The body datasets have the names of the stage artifacts, on the whole sequence; `joints` in an "
     "overlap are the blend of the windows' joints (not recomputed from the blended parameters).",
     dims={"B": "tracks (union over the windows, in order of first appearance)", "T": "frames of the sequence (frames.h5)",
-          "K": "windows", "S": "shape coefficients"},
+          "K": "windows", "S": "shape coefficients", "F": "floor planes (1)"},
     fields=(
         Field("track_ids", "str", ("B",), "track ids (tracks.h5's ids: the same track in every window)"),
         Field("frame_index", "int64", ("T",), "index of each frame into frames.h5 (0 .. T-1)"),
@@ -42,8 +42,9 @@ STITCH = Schema(
         _fit("cam_R"),
         _fit("cam_t", doc="world-to-camera translation (metric)"),
         _fit("intrins"),
-        Field("floor_plane", "float32", (3,), "the sequence's floor: the first window's first floor plane as the official 3-vector n d "
-              "(plane n.x = d, n_y <= 0); absent when the stitched stage has no floor", unit="m", frame=_WORLD, optional=True),
+        Field("floor_planes", "float32", ("F", 3), "the sequence's floor (F = 1): the first window's first floor plane as the official "
+              "3-vector n d (plane n.x = d, n_y <= 0), the name and form of stage 3's; absent when the stitched stage has no floor",
+              unit="m", frame=_WORLD, optional=True),
         Field("window_start", "int64", ("K",), "first frame of each window (frames.h5)"),
         Field("window_end", "int64", ("K",), "end of each window (exclusive)"),
         Field("window_alpha", "float64", ("K",), "each window's fitted camera scale alpha (in its own SfM units)"),

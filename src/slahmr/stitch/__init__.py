@@ -245,7 +245,7 @@ def slerp_mean(R: np.ndarray, w: np.ndarray) -> np.ndarray:
 def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "joints") -> dict:
     """Join the windows (ordered by start, all of the same sequence) into one sequence of
     ``n_frames`` frames (module docstring). Returns the ``stitch`` artifact's datasets plus
-    ``"floor_offset_spread_m"``, ``"scale_spread"`` and ``"alpha_spread"``."""
+    ``"floor_offset_spread_m"``, ``"scale_spread"`` and ``"alpha_spread"`` (its attributes)."""
     K = len(windows)
     al = align_windows(windows, align)
     mapped = [map_window(w, a.transform) for w, a in zip(windows, al)]
@@ -352,5 +352,5 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "joint
         "floor_offset_spread_m": float(np.nanmax(np.abs(off))) if np.isfinite(off).any() else float("nan"),
     }
     if floor0 is not None:
-        out["floor_plane"] = floor0
+        out["floor_planes"] = floor0[None]
     return out

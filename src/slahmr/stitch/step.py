@@ -66,6 +66,9 @@ def add_arguments(ap) -> None:
     ap.add_argument("--stage", default="stage3", choices=["stage1", "stage2", "stage3"], help="the stage the artifacts are (default stage3)")
     ap.add_argument("--align", default="joints", choices=list(ALIGN), help="align windows on shared joints (default) or camera centres")
     ap.add_argument("--out", required=True, help="stitch.h5")
+    ap.add_argument("--export-dir", help="also write the stitched sequence's exports here (world_results npz, BVH, camera.glb; "
+                    "results/<dataset>/<seq>/stitched)")
+    ap.add_argument("--body", help="the body section as JSON (or @file), for the exports")
 
 
 def run(args) -> int:
@@ -76,4 +79,10 @@ def run(args) -> int:
             raise InputError(f"--window {w!r}: expected CHUNK=PATH")
         wins.append((name, path))
     stitch_files(wins, args.frames, args.out, stage=args.stage, align=args.align)
+    if args.export_dir:
+        from ..config import parse_params_arg
+        from .export import export_stitched
+
+        for p in export_stitched(args.out, args.frames, args.export_dir, body_cfg=parse_params_arg(args.body)):
+            print(p)
     return 0

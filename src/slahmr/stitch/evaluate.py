@@ -1,0 +1,53 @@
+"""The metrics of a stitched sequence over all its frames (W-MPJPE, WA-MPJPE, ..., as
+``slahmr evaluate`` computes them for a chunk: :func:`slahmr.evaluation.evaluate.evaluate_chunk`
+with one phase, the stitched last stage)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import InputError, artifacts
+from ..config import section_params, step_params
+from ..evaluation.evaluate import ChunkEvaluation, EvalParams, PhasePrediction, evaluate_chunk
+from ..evaluation.joints import eval14_from_smpl22, resolve_protocol
+from ..evaluation.phases import read_phase
+from ..evaluation.run import chunk_ground_truth
+from .export import stitched_phase
+
+
+def evaluate_stitched(stitch: str | Path, frames: str | Path, keypoints: str | Path, *, dataset_spec: Mapping[str, Any], seq: str,
+                      params: Mapping[str, Any] | None = None, body_cfg: Mapping[str, Any] | None = None) -> ChunkEvaluation:
+    """Evaluate ``stitch.h5`` against the sequence's ground truth (chunk name ``stitched``). The
+    ``smpl22-eval14`` joints only (the h36m14 protocol would recompute joints from the blended
+    parameters)."""
+    from ..datasets import get_adapter
+
+    p = step_params("evaluate", params)
+    body_p = section_params("body", body_cfg or {})
+    protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
+    if protocol == "h36m14":
+        raise InputError("the stitched evaluation supports the smpl22-eval14 joints only")
+    art = artifacts.read(stitch, "stitch")
+    fr = artifacts.read(frames, "frames")
+    d = read_phase(art, stitched_phase(str(art.attrs["stage"])))
+    adapter = get_adapter(dataset_spec)
+    gt_seq = adapter.ground_truth(adapter.sequence(seq))
+    if gt_seq is None:
+        raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
+    fi = np.asarray(art["frame_index"])
+    gt = chunk_ground_truth(gt_seq, fr, fi, protocol)
+    ids = [str(x) for x in art["track_ids"]]
+    kps = artifacts.read(keypoints, "keypoints")
+    rows = {str(t): i for i, t in enumerate(kps["track_ids"])}
+    if any(t not in rows for t in ids):
+        raise InputError(f"{keypoints}: no keypoints for the stitched tracks {[t for t in ids if t not in rows]}")
+    pkp = np.asarray(kps["keypoints"])[[rows[t] for t in ids]][:, fi]
+    pred = PhasePrediction(eval14_from_smpl22(d.joints), d.track_mask, d.cam_R, d.cam_t, d.alpha, d.fallbacks, stature=d.stature)
+    return evaluate_chunk(
+        {d.phase.name: pred}, gt, pkp, dataset=dataset_spec["name"], seq=seq, chunk="stitched", fps=float(fr.attrs["fps"]),
+        protocol=protocol, params=EvalParams.from_dict(p), track_ids=ids, pred_keypoint_valid=np.asarray(art["vis"]) == 1,
+    )  # fmt: skip

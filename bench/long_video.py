@@ -88,8 +88,9 @@ def main() -> int:
         wall = time.time() - t0
         (args.work / f"snakemake_{seq}.log").write_text(r.stdout + r.stderr)
         rows = benchmarks(Path(cfg["work_dir"]) / "benchmarks" / "long" / seq)
-        total = sum(x["s"] for x in rows if x["step"] != "synth")
-        peak = max(rows, key=lambda x: x["max_rss_mb"]) if rows else {"max_rss_mb": float("nan"), "step": "", "chunk": ""}
+        total = sum(x["s"] for x in rows if x["step"] != "synth")  # job seconds of the pipeline's steps
+        jobs = [x for x in rows if x["step"] != "synth"]  # the generator is not part of the pipeline
+        peak = max(jobs, key=lambda x: x["max_rss_mb"]) if jobs else {"max_rss_mb": float("nan"), "step": "", "chunk": ""}
         per_step: dict[str, float] = {}
         for x in rows:
             per_step[x["step"]] = per_step.get(x["step"], 0.0) + x["s"]

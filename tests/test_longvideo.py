@@ -219,7 +219,7 @@ def test_longvideo_workflow_dry_run_shows_windows_and_stitch(tmp_path):
     assert counts == {"tracks": "1", "cameras": "3", "stage3": "3", "stitch": "1"}
 
 
-def _write_stage(path: Path, w: Window, stage: str = "stage2") -> Path:
+def _write_stage(path: Path, w: Window, stage: str = "stage2", backend: str = "anny") -> Path:
     from slahmr import artifacts
 
     B, T = w.vis.shape
@@ -228,7 +228,7 @@ def _write_stage(path: Path, w: Window, stage: str = "stage2") -> Path:
             "stature": w.stature, "alpha": np.float64(w.alpha), "joints": w.joints, "cam_R": w.cam_R, "cam_t": w.cam_t,
             "intrins": w.intrins, "losses/total": np.zeros(3)}  # fmt: skip
     attrs = {"stage": 2, "steps": 2, "evaluations": 3, "wall_time_s": 0.1, "diverged": False, "diverged_step": -1, "converged": True,
-             "opt_scale": True, "body_backend": "anny", "pose_prior": "gmm", "fps": 30.0, "width": 640, "height": 480,
+             "opt_scale": True, "body_backend": backend, "pose_prior": "gmm", "fps": 30.0, "width": 640, "height": 480,
              "dropped_tracks": {}, "flags": ["test_flag"], "ground": {"status": "none"}}  # fmt: skip
     return artifacts.write(path, stage, data, attrs)
 
@@ -268,3 +268,26 @@ def test_longvideo_stitch_step_writes_the_artifact(tmp_path):
     assert "floor_planes" not in a.data and np.isnan(a["floor_offset_m"]).all()
     with pytest.raises(InputError, match="uncovered"):
         stitch_files([("0-70", paths[0]), ("50-120", paths[1])], _write_frames(tmp_path / "f130.h5", 130), tmp_path / "x.h5", stage="stage2")
+
+
+def test_longvideo_stitched_exports(tmp_path):
+    """The stitched sequence's world_results, BVH and camera, as the per-chunk export writes them."""
+    from toy_body import ToyBody
+
+    from slahmr.evaluation.export import read_world_results
+    from slahmr.stitch.export import export_stitched
+    from slahmr.stitch.step import stitch_files
+
+    truth = _truth(N=120)
+    wins = [_window(truth, "0-70", 0, 70, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0),
+            _window(truth, "50-120", 50, 120, _sim(1.0, [0.2, 0.3, 0.0], [0.5, 0.0, 1.0]), 0.7)]  # fmt: skip
+    wins = [Window(**{**w.__dict__, "shape": np.zeros((2, 2))}) for w in wins]
+    paths = [(w.name, _write_stage(tmp_path / w.name / "stage2.h5", w, backend="toy")) for w in wins]
+    frames = _write_frames(tmp_path / "frames.h5", 120)
+    stitch_files(paths, frames, tmp_path / "stitch.h5", stage="stage2")
+    written = export_stitched(tmp_path / "stitch.h5", frames, tmp_path / "out", body=ToyBody())
+    names = sorted(p.relative_to(tmp_path / "out").as_posix() for p in written)
+    assert names == ["bvh/000.bvh", "bvh/001.bvh", "bvh/world.json", "camera.glb", "world_results_stage2.npz"]
+    res = read_world_results(tmp_path / "out" / "world_results_stage2.npz")
+    np.testing.assert_allclose(res.joints, truth["joints"], atol=1e-4)
+    assert res.trans.shape == (2, 120, 3)

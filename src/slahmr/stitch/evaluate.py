@@ -15,7 +15,7 @@ from ..config import section_params, step_params
 from ..evaluation.evaluate import ChunkEvaluation, EvalParams, PhasePrediction, evaluate_chunk
 from ..evaluation.joints import eval14_from_smpl22, resolve_protocol
 from ..evaluation.phases import read_phase
-from ..evaluation.run import chunk_ground_truth
+from ..evaluation.run import GenderedSMPL, chunk_ground_truth
 from .export import stitched_phase
 
 
@@ -39,7 +39,8 @@ def evaluate_stitched(stitch: str | Path, frames: str | Path, keypoints: str | P
     if gt_seq is None:
         raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
     fi = np.asarray(art["frame_index"])
-    gt = chunk_ground_truth(gt_seq, fr, fi, protocol)
+    smpl = GenderedSMPL(p["gt_smpl_models"], body_p["h36m_regressor"]) if gt_seq.smpl is not None else None
+    gt = chunk_ground_truth(gt_seq, fr, fi, protocol, smpl)
     ids = [str(x) for x in art["track_ids"]]
     kps = artifacts.read(keypoints, "keypoints")
     rows = {str(t): i for i, t in enumerate(kps["track_ids"])}

@@ -291,3 +291,16 @@ def test_longvideo_stitched_exports(tmp_path):
     res = read_world_results(tmp_path / "out" / "world_results_stage2.npz")
     np.testing.assert_allclose(res.joints, truth["joints"], atol=1e-4)
     assert res.trans.shape == (2, 120, 3)
+
+
+def test_longvideo_failed_stitch_is_listed(tmp_path):
+    """A stitch that failed (its log, no stitch.h5) is the sequence's failure in failures.csv."""
+    from slahmr import failures
+
+    plan = _plan(tmp_path, frames=(700,))
+    log = tmp_path / "work" / "logs" / "long" / "walk700" / "stitch.log"
+    log.parent.mkdir(parents=True)
+    log.write_text("slahmr stitch: error: stitch: windows 0-300 and 250-550: neither shared joints nor camera centres determine a similarity\n")
+    got = failures.collect(plan, "long")
+    assert [(f.sequence, f.chunk, f.step) for f in got] == [("walk700", "", "stitch")]
+    assert "neither shared joints" in got[0].error

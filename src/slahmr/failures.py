@@ -72,6 +72,10 @@ def collect(plan: Plan, dataset: str) -> list[Failure]:
             failed = _first_failure(logs / seq / chunk, outputs, seq, chunk)
             if failed is not None:
                 out.append(failed)
+        if plan.is_windowed(dataset, seq) and not any(f.sequence == seq for f in out):  # the windows joined (long videos)
+            failed = _first_failure(logs / seq, {"stitch": plan.stitch_target(dataset, seq)}, seq, "")
+            if failed is not None:
+                out.append(failed)
     return out
 
 

@@ -31,7 +31,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from slahmr.pipeline import Plan  # noqa: E402
+from slahmr.pipeline import Plan
 
 SPEC = {"people": 1, "camera": "walk", "seed": 1}
 
@@ -84,7 +84,7 @@ def main() -> int:
             targets.append(plan.stitch_target("long", seq))
         t0 = time.time()
         r = subprocess.run([sys.executable, "-m", "snakemake", *targets, "--cores", str(args.cores), "--configfile", str(cfg_path)],
-                           cwd=REPO, capture_output=True, text=True)  # fmt: skip
+                           cwd=REPO, capture_output=True, text=True, check=False)  # fmt: skip
         wall = time.time() - t0
         (args.work / f"snakemake_{seq}.log").write_text(r.stdout + r.stderr)
         rows = benchmarks(Path(cfg["work_dir"]) / "benchmarks" / "long" / seq)
@@ -112,7 +112,7 @@ def stitch_summary(plan: Plan, seq: str) -> dict:
     from slahmr import artifacts
 
     a = artifacts.read(plan.stitch_target("long", seq), "stitch")
-    r = lambda k, d=4: [round(float(v), d) for v in a[k]]  # noqa: E731
+    r = lambda k, d=4: [round(float(v), d) for v in a[k]]
     out = {k: r(k) for k in ("window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m",
                              "camera_rms_m", "floor_offset_m", "floor_angle_deg")}  # fmt: skip
     out.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m", "align")})
@@ -120,7 +120,7 @@ def stitch_summary(plan: Plan, seq: str) -> dict:
 
     ev = evaluate_stitched(plan.stitch_target("long", seq), plan.artifact("frames", "long", seq), plan.artifact("keypoints", "long", seq),
                            dataset_spec=plan.adapter("long").spec, seq=seq)  # fmt: skip
-    scalars = lambda row: {k: v for k, v in row.items() if isinstance(v, (int, float, str))}  # noqa: E731
+    scalars = lambda row: {k: v for k, v in row.items() if isinstance(v, (int, float, str))}
     out["stitched_metrics"] = scalars(ev.rows[-1])
     out["window_metrics"] = {c: scalars(artifacts.read(plan.artifact("evaluate", "long", seq, c), "evaluate").attrs["rows"][-1])
                              for c in plan.chunks("long", seq)}  # the last stage's row of each window's evaluate.h5

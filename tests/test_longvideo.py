@@ -1,5 +1,6 @@
 """Long videos (issue 21): the window plan, the stitch of windows into one world, and the workflow."""
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -7,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import REPO
 from scipy.spatial.transform import Rotation
 
-from conftest import REPO
 from slahmr import ConfigError, InputError
 from slahmr.datasets.base import window_chunk_names, window_chunks
 from slahmr.evaluation.metrics import w_mpjpe
@@ -39,7 +40,7 @@ def test_longvideo_window_chunks():
         w = window_chunks(n, 300, 50)
         assert w[0][0] == 0 and w[-1][1] == n
         assert all(e - s == 300 for s, e in w)
-        assert all(b[0] <= a[1] - 50 for a, b in zip(w, w[1:]))  # consecutive windows share >= overlap
+        assert all(b[0] <= a[1] - 50 for a, b in itertools.pairwise(w))  # consecutive windows share >= overlap
         assert len(w) <= -(-(n - 50) // 250)  # linear: ceil((n - overlap) / step) windows
     with pytest.raises(ConfigError, match="overlap"):
         window_chunks(1000, 50, 50)
@@ -95,13 +96,14 @@ def _truth(N=160, B=2, seed=0):
     pose = rng.normal(0, 0.2, (B, N, 21, 3))
     J0 = rng.normal(0, 0.05, (B, 3))
     floor = np.array([0.0, -1.0, 0.0]) * 0.95  # n = -y (up), d = 0.95: the plane y = -0.95
-    return dict(pelvis=pelvis, root=root.as_matrix().reshape(B, N, 3, 3), joints=joints, centres=centres, cam_R=cam_R, pose=pose, J0=J0, floor=floor)
+    return {"pelvis": pelvis, "root": root.as_matrix().reshape(B, N, 3, 3), "joints": joints, "centres": centres, "cam_R": cam_R,
+            "pose": pose, "J0": J0, "floor": floor}  # fmt: skip
 
 
 def _window(truth, name, s, e, S: Similarity, alpha, drop=()):
     """The truth on frames [s, e) seen in a window's own world: x_truth = S(x_window). Bodies keep their size."""
     inv_R, sl = S.R.T, slice(s, e)
-    to_w = lambda x: np.einsum("ij,...j->...i", inv_R, x - S.t) / S.s  # noqa: E731
+    to_w = lambda x: np.einsum("ij,...j->...i", inv_R, x - S.t) / S.s
     pelvis = to_w(truth["pelvis"][:, sl])
     joints = pelvis[:, :, None] + np.einsum("ij,btnj->btni", inv_R, truth["joints"][:, sl] - truth["pelvis"][:, sl, None])
     root = np.einsum("ij,btjk->btik", inv_R, truth["root"][:, sl])
@@ -119,7 +121,7 @@ def _window(truth, name, s, e, S: Similarity, alpha, drop=()):
         "trans": pelvis[keep] - truth["J0"][keep, None], "pose_body": truth["pose"][keep, sl],
         "shape": np.zeros((B, 4)), "stature": np.full(B, 1.7), "joints": joints[keep], "cam_R": cam_R, "cam_t": cam_t,
         "intrins": np.tile([500.0, 500.0, 320.0, 240.0], (T, 1)), "alpha": alpha,
-        "floor_planes": (n_w * d_w)[None] * (1 if n_w[1] <= 0 else 1),
+        "floor_planes": (n_w * d_w)[None],
     })  # fmt: skip
 
 
@@ -207,7 +209,7 @@ def test_longvideo_workflow_dry_run_shows_windows_and_stitch(tmp_path):
     p = tmp_path / "config.yaml"
     p.write_text(yaml.safe_dump(cfg))
     r = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--cores", "1", "--configfile", str(p)], cwd=REPO,
-                       capture_output=True, text=True)  # fmt: skip
+                       capture_output=True, text=True, check=False)  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = r.stdout
     for c in ("0-300", "250-550", "400-700"):

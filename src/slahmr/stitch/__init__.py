@@ -63,8 +63,8 @@ class Window:
     flags: tuple[str, ...] = ()
 
     @classmethod
-    def from_arrays(cls, name: str, d: Mapping, flags: Sequence[str] = ()) -> "Window":
-        f64 = lambda k: np.asarray(d[k], np.float64)  # noqa: E731
+    def from_arrays(cls, name: str, d: Mapping, flags: Sequence[str] = ()) -> Window:
+        f64 = lambda k: np.asarray(d[k], np.float64)
         floor = None
         if "floor_planes" in d and len(d["floor_planes"]):
             floor = np.asarray(d["floor_planes"], np.float64)[0]
@@ -82,10 +82,10 @@ class Similarity:
     t: np.ndarray
 
     @classmethod
-    def identity(cls) -> "Similarity":
+    def identity(cls) -> Similarity:
         return cls(1.0, np.eye(3), np.zeros(3))
 
-    def then(self, outer: "Similarity") -> "Similarity":
+    def then(self, outer: Similarity) -> Similarity:
         """``outer ∘ self`` (first self, then outer)."""
         return Similarity(outer.s * self.s, outer.R @ self.R, outer.s * outer.R @ self.t + outer.t)
 
@@ -279,7 +279,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "joint
                     a[k, b, w.frame_index] = key_fn(k, j)
         return a
 
-    lin = lambda a: np.einsum("kbn,kbn...->bn...", wt, a)  # noqa: E731
+    lin = lambda a: np.einsum("kbn,kbn...->bn...", wt, a)
     pelvis = lin(gather(lambda k, j: mapped[k]["pelvis"][j], (3,)))
     offsets = lin(gather(lambda k, j: mapped[k]["offsets"][j], (22, 3)))
     root_R = slerp_mean(gather(lambda k, j: mapped[k]["root_R"][j], (3, 3)), wt)

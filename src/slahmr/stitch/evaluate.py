@@ -12,7 +12,12 @@ import numpy as np
 
 from .. import InputError, artifacts
 from ..config import section_params, step_params
-from ..evaluation.evaluate import ChunkEvaluation, EvalParams, PhasePrediction, evaluate_chunk
+from ..evaluation.evaluate import (
+    ChunkEvaluation,
+    EvalParams,
+    PhasePrediction,
+    evaluate_chunk,
+)
 from ..evaluation.joints import eval14_from_smpl22, resolve_protocol
 from ..evaluation.phases import read_phase
 from ..evaluation.run import GenderedSMPL, chunk_ground_truth

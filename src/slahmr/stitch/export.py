@@ -14,7 +14,13 @@ import numpy as np
 
 from .. import InputError, artifacts
 from ..evaluation.export import make_world_results, write_world_results
-from ..evaluation.export_cli import _shape_values, bvh_world, camera_track, stage_floor, write_bvh_files
+from ..evaluation.export_cli import (
+    _shape_values,
+    bvh_world,
+    camera_track,
+    stage_floor,
+    write_bvh_files,
+)
 from ..evaluation.gltf import ZUP_TO_GLTF, write_glb
 from ..evaluation.phases import PHASES, Phase, read_phase
 

@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,8 +58,9 @@ def benchmarks(bench_dir: Path) -> list[dict]:
         with p.open() as f:
             r = next(csv.DictReader(f, delimiter="\t"))
         rel = p.relative_to(bench_dir).parts
-        rows.append({"step": p.stem, "chunk": rel[1] if len(rel) > 2 else "", "s": float(r["s"]),
-                     "max_rss_mb": float(r["max_rss"]) if r["max_rss"] not in ("", "NA", "-") else float("nan")})
+        num = lambda k: float(r[k]) if r.get(k) not in (None, "", "NA", "-") else float("nan")  # noqa: E731
+        rows.append({"step": p.stem, "chunk": rel[0] if len(rel) == 2 else "", "s": num("s"), "max_rss_mb": num("max_rss"),
+                     "cpu_time_s": num("cpu_time"), "mean_load": num("mean_load")})  # fmt: skip
     return rows
 
 
@@ -68,25 +70,33 @@ def main() -> int:
     ap.add_argument("--work", type=Path, default=Path("/tmp/slahmr-long"))
     ap.add_argument("--cores", type=int, default=2)
     ap.add_argument("--fast", action="store_true", help="stage 3 in fast mode")
+    ap.add_argument("--collect", action="store_true", help="run nothing: re-read the benchmark files and the stitch of earlier runs "
+                    "(the wall time of the earlier row is kept)")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     cfg = config(args.work.resolve(), args.frames, args.fast)
     cfg_path = args.work / "config.yaml"
-    cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    plan = Plan(yaml.safe_load(cfg_path.read_text()))
+    if not args.collect:
+        cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    plan = Plan(cfg)
     out_json = args.work / "results.json"  # rows of earlier runs into the same --work are kept (other lengths)
-    results = [r for r in json.loads(out_json.read_text()) if r["frames"] not in args.frames] if out_json.is_file() else []
+    results_before = json.loads(out_json.read_text()) if out_json.is_file() else []
+    results = [r for r in results_before if r["frames"] not in args.frames]
     for n in args.frames:
         seq = f"walk{n}"
         chunks = plan.chunks("long", seq)
         targets = [plan.artifact("evaluate", "long", seq, c) for c in chunks]
         if plan.is_windowed("long", seq):
             targets.append(plan.stitch_target("long", seq))
+        before = {x["frames"]: x for x in results_before}
         t0 = time.time()
-        r = subprocess.run([sys.executable, "-m", "snakemake", *targets, "--cores", str(args.cores), "--configfile", str(cfg_path)],
-                           cwd=REPO, capture_output=True, text=True, check=False)  # fmt: skip
-        wall = time.time() - t0
-        (args.work / f"snakemake_{seq}.log").write_text(r.stdout + r.stderr)
+        if args.collect:
+            r = subprocess.CompletedProcess([], before.get(n, {}).get("rc", 0), "", "")
+        else:
+            r = subprocess.run([sys.executable, "-m", "snakemake", *targets, "--cores", str(args.cores), "--configfile", str(cfg_path)],
+                               cwd=REPO, capture_output=True, text=True, check=False)  # fmt: skip
+            (args.work / f"snakemake_{seq}.log").write_text(r.stdout + r.stderr)
+        wall = before.get(n, {}).get("wall_s", float("nan")) if args.collect else time.time() - t0
         rows = benchmarks(Path(cfg["work_dir"]) / "benchmarks" / "long" / seq)
         total = sum(x["s"] for x in rows if x["step"] != "synth")  # job seconds of the pipeline's steps
         jobs = [x for x in rows if x["step"] != "synth"]  # the generator is not part of the pipeline
@@ -97,6 +107,8 @@ def main() -> int:
         res = {"frames": n, "chunks": chunks, "rc": r.returncode, "wall_s": round(wall, 1), "job_s": round(total, 1),
                "job_s_per_100": round(100 * total / n, 1), "peak_rss_mb": peak["max_rss_mb"],
                "peak_job": f"{peak['step']} {peak['chunk']}".strip(), "step_s": {k: round(v, 1) for k, v in per_step.items()},
+               "chunk_s": {c: round(sum(x["s"] for x in rows if x["chunk"] == c), 1) for c in chunks},
+               "mean_load": round(float(np.nanmean([x["mean_load"] for x in jobs])), 1) if jobs else float("nan"),
                "jobs": rows}  # fmt: skip
         if r.returncode == 0 and plan.is_windowed("long", seq):
             res["stitch"] = stitch_summary(plan, seq)

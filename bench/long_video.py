@@ -9,8 +9,8 @@ and, for a windowed sequence, ``stitch.h5`` (exports and the report are left out
 does not depend on the windows). ``--fast`` sets ``steps.fit.stage3.mode: fast``.
 
 Prints one row per length: chunks, wall time of the run, the summed job seconds and per 100
-frames (Snakemake's benchmark files: ``s``), the largest ``max_rss`` of any job (and of which
-step), and for windowed runs the stitch's figures (per-window α, scale spread, alignment RMS,
+frames (Snakemake's benchmark files: ``s``; ``cpu_time`` likewise), the largest ``max_rss`` of any
+pipeline job (and of which step; the generator is left out), and for windowed runs the stitch's figures (per-window α, scale spread, alignment RMS,
 floor offsets) and the W-MPJPE of the stitched sequence against the ground truth beside the
 per-window evaluations (:func:`slahmr.stitch.evaluate.evaluate_stitched`). Writes
 ``results.json`` under ``--work``.
@@ -105,7 +105,8 @@ def main() -> int:
         for x in rows:
             per_step[x["step"]] = per_step.get(x["step"], 0.0) + x["s"]
         res = {"frames": n, "chunks": chunks, "rc": r.returncode, "wall_s": round(wall, 1), "job_s": round(total, 1),
-               "job_s_per_100": round(100 * total / n, 1), "peak_rss_mb": peak["max_rss_mb"],
+               "job_s_per_100": round(100 * total / n, 1), "cpu_s": round(sum(x["cpu_time_s"] for x in jobs), 1),
+               "cpu_s_per_100": round(100 * sum(x["cpu_time_s"] for x in jobs) / n, 1), "peak_rss_mb": peak["max_rss_mb"],
                "peak_job": f"{peak['step']} {peak['chunk']}".strip(), "step_s": {k: round(v, 1) for k, v in per_step.items()},
                "chunk_s": {c: round(sum(x["s"] for x in rows if x["chunk"] == c), 1) for c in chunks},
                "mean_load": round(float(np.nanmean([x["mean_load"] for x in jobs])), 1) if jobs else float("nan"),

@@ -263,7 +263,7 @@ def test_longvideo_stitch_step_writes_the_artifact(tmp_path):
     from slahmr import artifacts
 
     a = artifacts.read(out, "stitch")
-    assert a.attrs["windows"] == ["0-70", "50-120"] and a.attrs["stage"] == "stage2" and a.attrs["align"] == "joints"
+    assert a.attrs["windows"] == ["0-70", "50-120"] and a.attrs["stage"] == "stage2" and a.attrs["align"] == "cameras"
     assert a.attrs["flags"] == ["0-70: test_flag", "50-120: test_flag"]
     assert set(a.provenance["inputs"]) == {"frames", "window_0-70", "window_50-120"}
     np.testing.assert_allclose(a["joints"], truth["joints"], atol=1e-4)  # float32 storage
@@ -302,7 +302,7 @@ def test_longvideo_failed_stitch_is_listed(tmp_path):
     plan = _plan(tmp_path, frames=(700,))
     log = tmp_path / "work" / "logs" / "long" / "walk700" / "stitch.log"
     log.parent.mkdir(parents=True)
-    log.write_text("slahmr stitch: error: stitch: windows 0-300 and 250-550: neither shared joints nor camera centres determine a similarity\n")
+    log.write_text("slahmr stitch: error: stitch: window 250-550 shares no frame with 0-300\n")
     got = failures.collect(plan, "long")
     assert [(f.sequence, f.chunk, f.step) for f in got] == [("walk700", "", "stitch")]
-    assert "neither shared joints" in got[0].error
+    assert "shares no frame" in got[0].error

@@ -71,12 +71,14 @@ properties:
         default: 50
         description: frames shared by consecutive windows (at least this many; the last window ends at the sequence's end); must be less than size
       align:
-        enum: [joints, cameras]
-        default: joints
+        enum: [cameras, joints]
+        default: cameras
         description: >
-          what the stitch aligns consecutive windows on, over their shared frames: the people's 22
-          joints (default: well spread in 3D even for a camera held still) or the cameras' centres
-          (degenerate when the camera barely moves); both residuals are recorded in stitch.h5
+          what the stitch aligns consecutive windows on, over their shared frames: the cameras
+          (default: the rotation from their orientations, scale and translation from their centres,
+          the scale from the joints when the camera barely moves; measured: the windows' floors and
+          cameras then agree to millimetres) or the people's 22 joints; both residuals are recorded
+          in stitch.h5 (docs/long_videos.md)
   mocap:
     type: object
     default: {}

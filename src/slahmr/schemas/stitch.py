@@ -20,7 +20,7 @@ STITCH = Schema(
     doc="The windows of a long sequence (chunks of the `windows` setting, docs/long_videos.md) joined into one "
     "sequence-level result: every window's last-stage world mapped into the first window's by a similarity "
     "estimated on the frames it shares with the previous window (the people's joints or the cameras' centres, "
-    "attribute `align`), then the overlaps cross-faded (translations linearly, rotations by slerp). One world, one "
+    "attribute `align`; cameras: the rotation from the shared frames' camera orientations, scale and translation from their centres), then the overlaps cross-faded (translations linearly, rotations by slerp). One world, one "
     "scale (the first window's metric world; `window_scale` says how much each window had to be scaled into it) and "
     "one floor (the first window's; `floor_offset_m` / `floor_angle_deg` say how far each window's floor, mapped, "
     "lies from it). The body datasets have the names of the stage artifacts, on the whole sequence; `joints` in an "
@@ -52,7 +52,7 @@ STITCH = Schema(
         Field("window_rotation", "float64", ("K", 3, 3), "rotation R of that similarity"),
         Field("window_translation", "float64", ("K", 3), "translation t of that similarity", unit="m"),
         Field("window_scale_joints", "float64", ("K",), "the scale the joints alone give for window k against window k-1 (NaN: too few shared joints)", allow_nan=True),
-        Field("window_scale_cameras", "float64", ("K",), "the scale the camera centres alone give for window k against window k-1 (NaN: too few frames)", allow_nan=True),
+        Field("window_scale_cameras", "float64", ("K",), "the scale the camera centres give for window k against window k-1 (the joints' when the centres spread less than 1 cm)", allow_nan=True),
         Field("align_rms_m", "float64", ("K",), "RMS distance of the shared detected joints of windows k and k-1 after the applied alignment (NaN: none shared; 0 for the first)", unit="m", allow_nan=True),
         Field("camera_rms_m", "float64", ("K",), "RMS distance of the shared frames' camera centres of windows k and k-1 after the applied alignment", unit="m", allow_nan=True),
         Field("floor_offset_m", "float64", ("K",), "window k's first floor, mapped into the sequence's world, minus the sequence floor's offset along its normal (NaN: no floor)", unit="m", allow_nan=True),

@@ -7,9 +7,10 @@ own SfM scale α). :func:`stitch_windows` joins their last-stage results:
 1. **Align**: window k's world is mapped into window k-1's (already in the sequence's world) by the
    similarity ``x = s R x_k + t`` (:func:`slahmr.geometry.umeyama`) that best matches, on the
    frames the two share, either the detected joints of the tracks both fitted (``align="joints"``,
-   the default: thousands of points spread in 3D, even when the camera stands still) or the
-   cameras' centres (``align="cameras"``: degenerate for a static camera). Both fits are measured
-   and recorded; window 0's world (its first camera, metric) is the sequence's.
+   thousands of points spread in 3D) or the cameras (``align="cameras"``, the default: the
+   rotation from the shared frames' camera orientations, scale and translation from their
+   centres; the scale from the joints when the camera barely moves). Both fits are measured and
+   recorded; window 0's world (its first camera, metric) is the sequence's.
 2. **Map**: positions (pelvis, camera centres) go through the similarity, rotations (root
    orientation, cameras) are turned by ``R``; bodies keep their size (joints turn about the
    pelvis), their shape is that of the first window that fitted the track.
@@ -30,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..geometry import camera_centers, slerp_rotmats, umeyama
+from ..geometry import camera_centers, project_so3, slerp_rotmats, umeyama
 
-ALIGN = ("joints", "cameras")
+ALIGN = ("cameras", "joints")
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,22 @@ def _fit(x: np.ndarray, y: np.ndarray) -> Similarity | None:
     return Similarity(float(s), np.asarray(R), np.asarray(t))
 
 
+MIN_CAMERA_SPREAD_M = 0.01  # RMS spread of the shared camera centres below which they fix no scale
+
+
+def _fit_cameras(prev: Window, cur: Window, ip: np.ndarray, ic: np.ndarray, joint_scale: float | None) -> Similarity:
+    """The similarity from the shared frames' cameras: the rotation from the camera orientations
+    (the same camera seen from both worlds: ``R = R_prev(t)^T R_cur(t)``, chordal mean; determined
+    even for a camera that stands still), scale and translation from the camera centres (the scale
+    from the joints', or 1, when the centres spread less than :data:`MIN_CAMERA_SPREAD_M`)."""
+    R = project_so3(np.einsum("nji,njk->ik", prev.cam_R[ip], cur.cam_R[ic]))
+    cp, cc = camera_centers(prev.cam_R[ip], prev.cam_t[ip]), camera_centers(cur.cam_R[ic], cur.cam_t[ic])
+    dp, dc = cp - cp.mean(0), (cc - cc.mean(0)) @ R.T
+    spread = float(np.sqrt((dc**2).sum(-1).mean()))
+    s = float((dp * dc).sum() / (dc**2).sum()) if spread >= MIN_CAMERA_SPREAD_M else (joint_scale or 1.0)
+    return Similarity(s, R, cp.mean(0) - s * R @ cc.mean(0))
+
+
 def _rms(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.sqrt(((x - y) ** 2).sum(-1).mean())) if len(x) else float("nan")
 
@@ -138,11 +155,11 @@ class Alignment:
     camera_rms_m: float  # shared camera centres after it
 
 
-def align_windows(windows: Sequence[Window], align: str = "joints") -> list[Alignment]:
+def align_windows(windows: Sequence[Window], align: str = "cameras") -> list[Alignment]:
     """The similarity of every window into window 0's world (module docstring, step 1).
 
     Raises:
-        ValueError: a window shares no frame with its predecessor, or neither cue can be fitted.
+        ValueError: a window shares no frame with its predecessor.
     """
     if align not in ALIGN:
         raise ValueError(f"align must be one of {ALIGN}, found {align!r}")
@@ -155,10 +172,9 @@ def align_windows(windows: Sequence[Window], align: str = "joints") -> list[Alig
         jp, jc = shared_joints(prev, cur)
         cp = camera_centers(prev.cam_R[ip], prev.cam_t[ip])
         cc = camera_centers(cur.cam_R[ic], cur.cam_t[ic])
-        by = {"joints": _fit(jc, jp), "cameras": _fit(cc, cp)}
-        rel = by[align] or next((v for v in by.values() if v is not None), None)
-        if rel is None:
-            raise ValueError(f"windows {prev.name} and {cur.name}: neither shared joints nor camera centres determine a similarity")
+        joints = _fit(jc, jp)
+        by = {"joints": joints, "cameras": _fit_cameras(prev, cur, ip, ic, joints.s if joints else None)}
+        rel = by[align] or by["cameras"]  # the cameras always determine one (no shared detected joints: the cameras)
         to_seq = out[k - 1].transform
         out.append(Alignment(
             rel.then(to_seq),
@@ -242,7 +258,7 @@ def slerp_mean(R: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out
 
 
-def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "joints") -> dict:
+def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "cameras") -> dict:
     """Join the windows (ordered by start, all of the same sequence) into one sequence of
     ``n_frames`` frames (module docstring). Returns the ``stitch`` artifact's datasets plus
     ``"floor_offset_spread_m"``, ``"scale_spread"`` and ``"alpha_spread"`` (its attributes)."""

@@ -18,7 +18,7 @@ _SUMMARY = ("scale_spread", "alpha_spread", "floor_offset_spread_m")
 
 
 def stitch_files(windows: Sequence[tuple[str, str | Path]], frames: str | Path, out: str | Path, *, stage: str = "stage3",
-                 align: str = "joints") -> artifacts.Artifact:
+                 align: str = "cameras") -> artifacts.Artifact:
     """Stitch the ``stage`` artifacts of the windows ``[(chunk, path), ...]`` (in frame order) of
     one sequence, whose frames.h5 is ``frames``, and write ``out`` (``stitch.h5``)."""
     if align not in ALIGN:
@@ -64,7 +64,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--window", action="append", required=True, metavar="CHUNK=PATH",
                     help="a window's stage artifact, e.g. 0-300=work/d/s/0-300/stage3.h5 (repeat, one per window)")
     ap.add_argument("--stage", default="stage3", choices=["stage1", "stage2", "stage3"], help="the stage the artifacts are (default stage3)")
-    ap.add_argument("--align", default="joints", choices=list(ALIGN), help="align windows on shared joints (default) or camera centres")
+    ap.add_argument("--align", default="cameras", choices=list(ALIGN), help="align windows on the shared frames' cameras (default) or joints")
     ap.add_argument("--out", required=True, help="stitch.h5")
     ap.add_argument("--export-dir", help="also write the stitched sequence's exports here (world_results npz, BVH, camera.glb; "
                     "results/<dataset>/<seq>/stitched)")

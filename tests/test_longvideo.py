@@ -306,3 +306,17 @@ def test_longvideo_failed_stitch_is_listed(tmp_path):
     got = failures.collect(plan, "long")
     assert [(f.sequence, f.chunk, f.step) for f in got] == [("walk700", "", "stitch")]
     assert "shares no frame" in got[0].error
+
+
+def test_longvideo_camera_cue_with_a_still_camera():
+    """A camera that stands still (turning only): its centres fix no rotation or scale, its
+    orientations fix the rotation, the joints the scale; the world is still recovered exactly."""
+    truth = _truth()
+    truth["centres"] = np.zeros_like(truth["centres"]) + [0.3, -1.5, 0.0]
+    S1 = _sim(1.0, [0.1, -0.7, 0.2], [1.0, -0.3, 2.0])
+    wins = [_window(truth, "0-100", 0, 100, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0), _window(truth, "60-160", 60, 160, S1, 1.0)]
+    d = stitch_windows(wins, 160, "cameras")
+    np.testing.assert_allclose(d["window_rotation"][1], S1.R, atol=1e-9)
+    assert d["window_scale_cameras"][1] == pytest.approx(1.0, abs=1e-9)  # from the joints
+    np.testing.assert_allclose(d["joints"], truth["joints"], atol=1e-6)
+    np.testing.assert_allclose(camera_centers(d["cam_R"], d["cam_t"]), truth["centres"], atol=1e-6)

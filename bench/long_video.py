@@ -58,7 +58,7 @@ def benchmarks(bench_dir: Path) -> list[dict]:
         with p.open() as f:
             r = next(csv.DictReader(f, delimiter="\t"))
         rel = p.relative_to(bench_dir).parts
-        num = lambda k: float(r[k]) if r.get(k) not in (None, "", "NA", "-") else float("nan")  # noqa: E731
+        num = lambda k, r=r: float(r[k]) if r.get(k) not in (None, "", "NA", "-") else float("nan")
         rows.append({"step": p.stem, "chunk": rel[0] if len(rel) == 2 else "", "s": num("s"), "max_rss_mb": num("max_rss"),
                      "cpu_time_s": num("cpu_time"), "mean_load": num("mean_load")})  # fmt: skip
     return rows
@@ -122,21 +122,29 @@ def main() -> int:
 
 
 def stitch_summary(plan: Plan, seq: str) -> dict:
+    """The stitch of the run (stitch.h5: the workflow's align setting), then both cues side by
+    side: each written to ``stitch_<align>.h5`` beside it and evaluated over the whole sequence."""
     from slahmr import artifacts
-
-    a = artifacts.read(plan.stitch_target("long", seq), "stitch")
-    r = lambda k, d=4: [round(float(v), d) for v in a[k]]
-    out = {k: r(k) for k in ("window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m",
-                             "camera_rms_m", "floor_offset_m", "floor_angle_deg")}  # fmt: skip
-    out.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m", "align")})
+    from slahmr.stitch import ALIGN
     from slahmr.stitch.evaluate import evaluate_stitched
+    from slahmr.stitch.step import stitch_files
 
-    ev = evaluate_stitched(plan.stitch_target("long", seq), plan.artifact("frames", "long", seq), plan.artifact("keypoints", "long", seq),
-                           dataset_spec=plan.adapter("long").spec, seq=seq)  # fmt: skip
     scalars = lambda row: {k: v for k, v in row.items() if isinstance(v, (int, float, str))}
-    out["stitched_metrics"] = scalars(ev.rows[-1])
-    out["window_metrics"] = {c: scalars(artifacts.read(plan.artifact("evaluate", "long", seq, c), "evaluate").attrs["rows"][-1])
-                             for c in plan.chunks("long", seq)}  # the last stage's row of each window's evaluate.h5
+    frames, kps = plan.artifact("frames", "long", seq), plan.artifact("keypoints", "long", seq)
+    out = {"window_metrics": {c: scalars(artifacts.read(plan.artifact("evaluate", "long", seq, c), "evaluate").attrs["rows"][-1])
+                              for c in plan.chunks("long", seq)}}  # the last stage's row of each window's evaluate.h5
+    for align in ALIGN:
+        path = Path(plan.stitch_target("long", seq)).with_name(f"stitch_{align}.h5")
+        t0 = time.time()
+        a = stitch_files(list(plan.stitch_windows("long", seq).items()), frames, path, align=align)
+        r = {"stitch_s": round(time.time() - t0, 1)}
+        r.update({k: [round(float(v), 4) for v in a[k]] for k in (
+            "window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m", "camera_rms_m",
+            "floor_offset_m", "floor_angle_deg")})  # fmt: skip
+        r.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m")})
+        ev = evaluate_stitched(path, frames, kps, dataset_spec=plan.adapter("long").spec, seq=seq)
+        r["metrics"] = scalars(ev.rows[-1])
+        out[align] = r
     return out
 
 

@@ -13,7 +13,7 @@ def test_top_help_lists_every_command(capsys):
 
 
 def test_commands_are_listed_in_pipeline_order():
-    steps = ["synth", "frames", "tracks", "keypoints", "cameras", "fit", "evaluate", "export", "report"]
+    steps = ["synth", "frames", "tracks", "keypoints", "cameras", "fit", "stitch", "evaluate", "export", "report"]
     assert list(COMMANDS)[: len(steps)] == steps
     assert COMMANDS["fit"][0] == "slahmr.optim.cli"  # (a second "fit" key once replaced the first silently)
 

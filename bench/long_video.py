@@ -37,14 +37,14 @@ from slahmr.pipeline import Plan
 SPEC = {"people": 1, "camera": "walk", "seed": 1}
 
 
-def config(work: Path, frames: list[int], fast: bool) -> dict:
+def config(work: Path, frames: list[int], fast: bool, size: int = 300, overlap: int = 50) -> dict:
     specs = [{"name": f"walk{n}", "frames": n, **SPEC} for n in frames]
     cfg = {
         "work_dir": str(work / "work"),
         "results_dir": str(work / "results"),
         "datasets": [{"name": "long", "type": "synth", "root": str(work / "work" / "synth" / "long"),
                       "options": {"preset": "none", "specs": specs}}],
-        "windows": {"size": 300, "overlap": 50},
+        "windows": {"size": size, "overlap": overlap},
     }
     if fast:
         cfg["steps"] = {"fit": {"stage3": {"mode": "fast"}}}
@@ -70,11 +70,13 @@ def main() -> int:
     ap.add_argument("--work", type=Path, default=Path("/tmp/slahmr-long"))
     ap.add_argument("--cores", type=int, default=2)
     ap.add_argument("--fast", action="store_true", help="stage 3 in fast mode")
+    ap.add_argument("--size", type=int, default=300, help="windows.size (default 300)")
+    ap.add_argument("--overlap", type=int, default=50, help="windows.overlap (default 50)")
     ap.add_argument("--collect", action="store_true", help="run nothing: re-read the benchmark files and the stitch of earlier runs "
                     "(the wall time of the earlier row is kept)")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    cfg = config(args.work.resolve(), args.frames, args.fast)
+    cfg = config(args.work.resolve(), args.frames, args.fast, args.size, args.overlap)
     cfg_path = args.work / "config.yaml"
     if not args.collect:
         cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))

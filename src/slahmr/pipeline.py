@@ -49,7 +49,7 @@ class Plan:
         w = self.config["windows"]
         if w["size"] and not w["overlap"] < w["size"]:
             raise ConfigError(f"windows: overlap ({w['overlap']}) must be less than size ({w['size']}); size null or 0 turns windows off")
-        self._unwindowed: set[str] = set()
+        self._unwindowed: set[tuple[str, str]] = set()  # sequences already warned about
 
     # ---- discovery ------------------------------------------------------------------------
 
@@ -87,8 +87,8 @@ class Plan:
             return []  # chunked by the dataset (fixed chunks, several shots): those are the units
         n = self.planned_frames(dataset, seq)
         if n is None:
-            if seq not in self._unwindowed:
-                self._unwindowed.add(seq)
+            if (dataset, seq) not in self._unwindowed:
+                self._unwindowed.add((dataset, seq))
                 log.warning("dataset %r, sequence %r: frame count unknown before frame extraction (a video, a resampled "
                             "fps or a time range): not cut into windows (docs/long_videos.md)", dataset, seq)
             return []

@@ -10,11 +10,13 @@ Artifact layout under ``work_dir``::
     {work}/{dataset}/{seq}/tracks.h5, keypoints.h5          (per sequence)
     {work}/{dataset}/{seq}/detections.h5                    (per sequence, the open front end)
     {work}/{dataset}/{seq}/{chunk}/<step>.h5                (per chunk: "all", "0-100", "shot-0")
+    {work}/{dataset}/{seq}/stitch.h5                        (a windowed sequence's windows joined)
     {work}/logs/{dataset}/{seq}/<step>.log    {work}/benchmarks/{dataset}/{seq}/<step>.tsv
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -25,11 +27,14 @@ from . import ConfigError, InputError
 from ._util import canonical_json
 from .config import dataset_step_params, step_params, validate_config
 from .datasets import Adapter, DataSource, Intrinsics, Sequence, get_adapter
+from .datasets.base import window_chunk_names
 
 PER_SEQUENCE_STEPS = ("frames", "detections", "tracks", "keypoints")
 PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
 FIT_STAGES = (1, 2, 3)  # the stages the default run fits
 EXPORT_PHASES = ("init", "stage1", "stage2", "stage3")
+
+log = logging.getLogger(__name__)
 
 
 class Plan:
@@ -43,6 +48,10 @@ class Plan:
                 raise ConfigError(f"dataset name {spec['name']!r} is used twice")
             if spec["name"] not in self.config["skip_datasets"]:
                 self.adapters[spec["name"]] = get_adapter(spec)
+        w = self.config["windows"]
+        if w["size"] and not w["overlap"] < w["size"]:
+            raise ConfigError(f"windows: overlap ({w['overlap']}) must be less than size ({w['size']}); size null or 0 turns windows off")
+        self._unwindowed: set[tuple[str, str]] = set()  # sequences already warned about
 
     # ---- discovery ------------------------------------------------------------------------
 
@@ -62,12 +71,52 @@ class Plan:
         return self.adapter(dataset).sequence(seq)
 
     def chunks(self, dataset: str, seq: str) -> list[str]:
-        """The sequence's chunks: the adapter's (shots of the tracker output), ``["all"]`` for tracks
-        from the front end (it knows no shots)."""
+        """The sequence's chunks: the adapter's (shots of the tracker output), or, for a long sequence
+        that is one chunk (``all`` or a single shot), its overlapping windows (:meth:`windows`);
+        ``["all"]`` for tracks from the front end (it knows no shots, and its association uses the
+        whole sequence's cameras: not windowed)."""
         if self.tracks_origin(dataset, seq) == "detect":
             return ["all"]
         a = self.adapter(dataset)
-        return a.chunks(a.sequence(seq))
+        return self.windows(dataset, seq) or a.chunks(a.sequence(seq))
+
+    def windows(self, dataset: str, seq: str) -> list[str]:
+        """The window chunks of a long sequence (``windows`` of the config; docs/long_videos.md):
+        ``["0-300", "250-550", ...]``, or [] when the sequence is not windowed (windows off, it fits
+        one window, the adapter chunks it itself, or its frame count is unknown before frames.h5)."""
+        w = self.config["windows"]
+        if not w["size"]:
+            return []
+        a = self.adapter(dataset)
+        own = a.chunks(a.sequence(seq))
+        if len(own) != 1 or not (own[0] == "all" or own[0].startswith("shot-")):
+            return []  # chunked by the dataset (fixed chunks, several shots): those are the units
+        n = self.planned_frames(dataset, seq)
+        if n is None:
+            if (dataset, seq) not in self._unwindowed:
+                self._unwindowed.add((dataset, seq))
+                log.warning("dataset %r, sequence %r: frame count unknown before frame extraction (a video, a resampled "
+                            "fps or a time range): not cut into windows (docs/long_videos.md)", dataset, seq)
+            return []
+        names = window_chunk_names(n, w["size"], w["overlap"])
+        return [] if names == ["all"] else names
+
+    def planned_frames(self, dataset: str, seq: str) -> int | None:
+        """The number of frames frames.h5 will hold, when the plan can know it: an image folder (or
+        synth) sequence of known length whose frames step keeps every frame (``fps`` null or the
+        sequence's, ``start``/``end`` null or indices); None otherwise."""
+        s = self.sequence(dataset, seq)
+        p = dataset_step_params(self.config, "frames", dataset)
+        if s.n_frames is None or (p["fps"] is not None and (s.fps is None or float(p["fps"]) < float(s.fps))):
+            return None
+        if any(isinstance(p[k], str) for k in ("start", "end")):
+            return None  # a time range
+        start = int(p["start"] or 0)
+        end = s.n_frames if p["end"] is None else min(int(p["end"]), s.n_frames)
+        return max(0, end - start)
+
+    def is_windowed(self, dataset: str, seq: str) -> bool:
+        return bool(self.windows(dataset, seq))
 
     # ---- paths ----------------------------------------------------------------------------
 
@@ -93,9 +142,9 @@ class Plan:
     def final_targets(self) -> list[str]:
         """The default run's targets, per dataset: the report (``results/<dataset>/metrics.md``) when
         sequences have ground truth, the tracking table (``tracking.md``) when front-end tracks have
-        ground-truth identities, and the exports of every chunk of every sequence with tracks (imported,
-        or from the open front end: :meth:`tracks_origin`); frames.h5 of a sequence with
-        ``steps.tracks.source: import`` and no tracker output."""
+        ground-truth identities, the exports of every chunk of every sequence with tracks (imported,
+        or from the open front end: :meth:`tracks_origin`) and the stitch of every windowed one;
+        frames.h5 of a sequence with ``steps.tracks.source: import`` and no tracker output."""
         out = []
         for ds in self.datasets():
             evaluated = False
@@ -106,11 +155,27 @@ class Plan:
                 for c in self.chunks(ds, s.name):
                     out.append(self.export_marker(ds, s.name, c))
                     evaluated |= self.has_ground_truth(ds, s.name)
+                if self.is_windowed(ds, s.name):
+                    out += [self.stitch_target(ds, s.name), self.stitch_export_marker(ds, s.name)]
             if evaluated:
                 out.append(self.report_target(ds))
             if self.tracking_sequences(ds):
                 out.append(self.tracking_target(ds))
         return out
+
+    def stitch_target(self, dataset: str, seq: str) -> str:
+        """``{work}/{dataset}/{seq}/stitch.h5``: the windows of a long sequence joined (docs/long_videos.md)."""
+        return str(self.work_dir / dataset / seq / "stitch.h5")
+
+    def stitch_export_marker(self, dataset: str, seq: str) -> str:
+        """The stitched sequence's main export, ``results/<dataset>/<seq>/stitched/world_results_stage3.npz``
+        (beside it ``bvh/`` and ``camera.glb``; the stitch rule writes them with stitch.h5)."""
+        return str(self.results_dir / dataset / seq / "stitched" / f"world_results_stage{FIT_STAGES[-1]}.npz")
+
+    def stitch_windows(self, dataset: str, seq: str) -> dict[str, str]:
+        """The stitch rule's inputs: window chunk -> its last stage's artifact (in frame order)."""
+        last = f"stage{FIT_STAGES[-1]}"
+        return {c: self.artifact(last, dataset, seq, c) for c in self.windows(dataset, seq)}
 
     def export_dir(self, dataset: str, seq: str, chunk: str) -> str:
         return str(self.results_dir / dataset / seq / chunk)

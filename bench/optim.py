@@ -15,7 +15,10 @@ joints, mm; accel in m/s^2) of the initialisation and of each stage, and the sca
 the process CPU time of stage 3 (less sensitive to other load on the machine).
 
 ``--stages 3`` alone still runs stages 1 and 2 first (stage 3 starts from stage 2); the
-unprefixed ``w_mpjpe_mm=`` ... lines are those of the last stage run.
+unprefixed ``w_mpjpe_mm=`` ... lines are those of the last stage run. ``--stage2-cache FILE.pt``
+(stage-3 experiments) writes stage 2's state and lines to FILE.pt, or, when it exists, reads them
+from it instead of running stages 1-2 (``stage2_cached=1``; their times, counted in ``seconds``,
+are those of the run that wrote it); a file of another problem or other stage-1/2 settings is refused.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,11 +36,15 @@ from slahmr.body.skeleton import EVAL14_FROM_SMPL22
 from slahmr.config import step_params
 from slahmr.evaluation.metrics import Flattened, joint_metrics
 from slahmr.optim.lbfgs import weighted_total
-from slahmr.optim.stages import fit_stage1, fit_stage2, initial_state, stage2_terms, world_joints
+from slahmr.optim.stages import FitState, fit_stage1, fit_stage2, initial_state, stage2_terms, world_joints
 from slahmr.priors.resolve import load_init_prior, load_motion_prior, load_pose_prior
 from slahmr.synth.problem import load_clips, make_problem
 
 VALIDATION_CLIPS = "dataset-1_walk*_happy_*,dataset-2_walk*_006,131_01"
+
+
+METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "pa_mpjpe_mm", "accel")
+_STATE = ("root_orient", "trans", "pose_z", "pose_body", "shape", "log_alpha")
 
 
 def metrics(pred: torch.Tensor, prob, fps: float) -> dict:
@@ -66,6 +74,7 @@ def main() -> None:
     ap.add_argument("--objective", default="default", choices=["default", "official"], help="steps.fit.objective")
     ap.add_argument("--stage3", default="{}", help="steps.fit.stage3 overrides as JSON")
     ap.add_argument("--breakdown", action="store_true", help="after stage 2: time each term of the stage-2 objective (best of 5)")
+    ap.add_argument("--stage2-cache", default=None, help="a .pt file: stage 2's result is read from it if it exists, else written to it (stage-3 experiments)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -91,6 +100,15 @@ def main() -> None:
     for k, v in last.items():
         out[f"init_{k}"] = v
     total = out["init_seconds"]
+    key = cache_key(args, p)
+    cached = load_stage2(args.stage2_cache, key) if args.stage2_cache and 3 in stages else None
+    if cached is not None:  # stages 1-2 from the cache: their lines and times are those of the run that wrote it
+        stages -= {1, 2}
+        state, saved = cached
+        out.update(saved)
+        out["stage2_cached"] = 1
+        total += out.get("stage1_seconds", 0.0) + out.get("stage2_seconds", 0.0)
+        last, alpha = {k: out[f"stage2_{k}"] for k in METRICS}, state.alpha
     if 1 in stages:
         state = fit_stage1(chunk, body, state, p["stage1"], p["lbfgs"], p["sigma_px"])
         out["stage1_seconds"] = state.run.wall_time_s
@@ -112,6 +130,8 @@ def main() -> None:
         alpha = state.alpha
         if args.breakdown:
             out.update(breakdown(chunk, body, prior, state, p, out["stage2_evaluations"]))
+        if args.stage2_cache and 3 in stages:
+            save_stage2(args.stage2_cache, key, state, {k: v for k, v in out.items() if k.startswith(("stage1_", "stage2_"))})
     if 3 in stages:
         from slahmr.optim.stage3 import fit_stage3
 
@@ -136,7 +156,7 @@ def main() -> None:
         for k, v in last.items():
             out[f"stage3_{k}"] = v
         alpha = res.state.alpha
-    if 2 in stages:
+    if 2 in stages or cached is not None:
         out["alpha"] = alpha
         out["true_alpha"] = prob.true_alpha
         out["scale_err"] = abs(alpha / prob.true_alpha - 1)
@@ -144,6 +164,32 @@ def main() -> None:
     out.update(last)
     for k, v in out.items():
         print(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")
+
+
+def cache_key(args, p) -> dict:
+    """What stage 2's result depends on: the problem and the settings of stages 1-2."""
+    problem = {k: getattr(args, k) for k in ("people", "frames", "seed", "camera", "motion", "mocap", "clips", "pose_prior", "objective")}
+    return {**problem, "settings": json.dumps({k: p[k] for k in ("stage1", "stage2", "lbfgs", "sigma_px", "dtype", "ground")}, sort_keys=True, default=str)}
+
+
+def save_stage2(path: str, key: dict, state: FitState, lines: dict) -> None:
+    """``--stage2-cache``: stage 2's state (tensors), its lines and the key it holds for, written atomically."""
+    d = state.detached()
+    tmp = Path(f"{path}.tmp")
+    torch.save({"key": key, "state": {k: getattr(d, k) for k in _STATE}, "lines": lines}, tmp)
+    tmp.replace(path)
+
+
+def load_stage2(path: str, key: dict) -> tuple[FitState, dict] | None:
+    """The cached stage-2 state and lines, None when ``path`` does not exist yet; exits when it
+    holds another problem or other settings."""
+    if not Path(path).exists():
+        return None
+    c = torch.load(path, weights_only=True)
+    if c.get("key") != key:
+        diff = sorted(k for k in set(key) | set(c.get("key", {})) if c.get("key", {}).get(k) != key.get(k))
+        raise SystemExit(f"{path}: stage-2 cache of another problem or other settings (differs in {', '.join(diff)}); delete it or name another file")
+    return FitState(**c["state"]), c["lines"]
 
 
 def _best(fn, repeats: int = 5) -> float:

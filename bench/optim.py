@@ -151,6 +151,7 @@ def main() -> None:
         if res.fallback:
             out["stage3_fallback_reason"] = res.fallback_reason
         out["stage3_floors"] = int(res.floors.shape[0])
+        out["stage3_loss"], out["stage3_stage2_loss"] = res.loss, res.stage2_loss
         total += res.state.run.wall_time_s
         last = metrics(res.joints, prob, chunk.fps)
         for k, v in last.items():

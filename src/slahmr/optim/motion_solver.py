@@ -9,13 +9,21 @@ the official code) decides to advance or stop.
 The solver sees the problem only through :class:`Problem`: the track length, the terms of a set
 of variables over a horizon, and the variables' own ``leaves`` / ``detached``. Another solver
 (Gauss-Newton on the terms' residuals, say) can replace :func:`optimise` without touching them.
+
+**Variable scales** (``steps.fit.stage3.variable_scale``): L-BFGS starts every memory from a
+multiple of the identity, so variables of very different curvature (the state velocities, in m/s
+and weighted ``1 / fps^2`` by the continuity term, next to positions in metres) make it crawl.
+With a scale ``s`` for a variable the optimiser's unknown is ``u = x / s`` (``x = s u`` at every
+evaluation): a diagonal preconditioner, the same objective and minima, another path to them.
+No scale (the official setting) leaves the variables themselves as the unknowns.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple, Protocol
 
+import torch
 from torch import Tensor
 
 from .horizon import HorizonSchedule
@@ -43,6 +51,33 @@ class Solved(NamedTuple):
     schedule_log: list  # (step, horizon, event) of the schedule
 
 
+def scaled_leaves(v0: MotionVars, opt_scale: bool, scales: Mapping[str, float]) -> tuple[Callable[[], MotionVars], list[Tensor]]:
+    """The optimiser's unknowns and the map back to the variables (module docstring, variable scales).
+
+    Returns ``(variables, params)``: ``variables()`` is the :class:`MotionVars` at the current
+    ``params`` (a variable with scale 1 or none is its own leaf, so unscaled runs are unchanged).
+    Raises ValueError for a scale of an unknown variable or not > 0.
+    """
+    v, params = v0.leaves(opt_scale)
+    names = v.names()
+    bad = sorted(k for k, s in scales.items() if k not in names or not float(s) > 0)
+    if bad:
+        raise ValueError(f"variable_scale: unknown variable or scale not > 0: {bad} (variables: {names})")
+    active = {k: float(s) for k, s in scales.items() if float(s) != 1.0}
+    if not active:
+        return (lambda: v), params
+    leaf = {k: getattr(v, k) for k in names}
+    with torch.no_grad():
+        for k, s in active.items():
+            leaf[k] = (leaf[k] / s).detach().requires_grad_(leaf[k].requires_grad)
+    params = [leaf[k] for k in names if leaf[k].requires_grad]
+
+    def variables() -> MotionVars:
+        return MotionVars(**{k: leaf[k] * active[k] if k in active else leaf[k] for k in names})
+
+    return variables, params
+
+
 def optimise(
     problem: Problem,
     v0: MotionVars,
@@ -52,17 +87,19 @@ def optimise(
     lbfgs: Mapping[str, Any],
     opt_scale: bool,
     desc: str = "stage 3 (motion prior)",
+    variable_scale: Mapping[str, float] | None = None,
 ) -> Solved:
     """Minimise ``sum_k w_k term_k`` from ``v0`` over the chunked horizon.
 
     Args:
         schedule: ``steps.fit.stage3.schedule``; max_steps: cap on the outer steps (None: the
             schedule's own limit); lbfgs: ``lr``, ``max_iter``, ``history_size``,
-            ``tolerance_change``; opt_scale: ``log_alpha`` is a variable.
+            ``tolerance_change``; opt_scale: ``log_alpha`` is a variable; variable_scale:
+            ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none).
     Raises:
         FloatingPointError when the initial loss is not finite.
     """
-    v, params = v0.leaves(opt_scale)
+    variables, params = scaled_leaves(v0, opt_scale, variable_scale or {})
     sched = HorizonSchedule.from_config(problem.S, schedule)
     n_steps = sched.num_steps if max_steps is None else min(sched.num_steps, int(max_steps))
     w_pose = float(weights.get("pose_prior", 0.0))
@@ -79,8 +116,10 @@ def optimise(
         return sched.update(step, terms["total"] - w_pose * terms.get("pose_prior", 0.0))
 
     run = run_lbfgs(
-        params, lambda: problem.evaluate(v, horizon["H"]), weights, n_steps, desc=desc,
+        params, lambda: problem.evaluate(variables(), horizon["H"]), weights, n_steps, desc=desc,
         lr=lbfgs["lr"], max_iter=lbfgs["max_iter"], history_size=lbfgs["history_size"], tolerance_change=lbfgs["tolerance_change"],
         before_step=before, after_step=after,
     )
-    return Solved(v.detached(), run, horizons, list(sched.log))
+    with torch.no_grad():
+        v = variables().detached()
+    return Solved(v, run, horizons, list(sched.log))

@@ -68,13 +68,35 @@ class Stage3Result:
     schedule_log: list = field(default_factory=list)
 
 
-def stage3_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """The effective settings: ``cfg`` with its ``fast`` overrides merged over it when ``mode == "fast"``
-    (one level deep: a mapping such as ``weights`` or ``schedule`` is updated key by key)."""
-    out = {k: v for k, v in cfg.items() if k != "fast"}
+def _merged(base: Mapping[str, Any], over: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """``over`` merged over ``base`` one level deep (a mapping such as ``weights`` key by key);
+    with ``defaults``, only over the settings ``base`` leaves at their default (a changed one wins)."""
+    def free(value: Any, default: Any) -> bool:
+        return defaults is None or value == default
+
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            d = (defaults or {}).get(k) or {}
+            out[k] = {**out[k], **{kk: vv for kk, vv in v.items() if free(out[k].get(kk), d.get(kk))}}
+        elif free(out.get(k), (defaults or {}).get(k)):
+            out[k] = v
+    return out
+
+
+def stage3_config(cfg: Mapping[str, Any], objective: str | None = None) -> dict[str, Any]:
+    """The effective settings: with ``objective == "default"`` the ``default_objective`` block
+    merged over those of ``cfg`` still at their schema default (its solver: docs/optimisation.md,
+    "Stage-3 solver"; a setting the user changed wins), then the ``fast`` overrides when
+    ``mode == "fast"``; each merge one level deep (a mapping such as ``weights`` or ``schedule``
+    key by key). The official objective (or None) takes ``cfg`` as it is."""
+    out = {k: v for k, v in cfg.items() if k not in ("fast", "default_objective")}
+    if objective == "default":
+        from ..config import step_params
+
+        out = _merged(out, cfg.get("default_objective", {}), step_params("fit", {})["stage3"])
     if cfg.get("mode", "full") == "fast":
-        for k, v in cfg.get("fast", {}).items():
-            out[k] = {**out[k], **v} if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+        out = _merged(out, cfg.get("fast", {}))
     return out
 
 
@@ -192,13 +214,13 @@ def fit_stage3(
     """Run stage 3 on one chunk from stage 2's state; never raises for numerical failures (falls back).
 
     Args:
-        cfg: ``steps.fit.stage3`` (:func:`stage3_config` is applied here); lbfgs: ``steps.fit.lbfgs``
+        cfg: ``steps.fit.stage3`` (:func:`stage3_config` with ``objective`` is applied here); lbfgs: ``steps.fit.lbfgs``
             (``cfg["max_iter"]``, if set, overrides its ``max_iter``); sigma: ``steps.fit.sigma_px``;
             objective: ``steps.fit.objective`` (``default`` or ``official``); ground: the scene's
             ground (default objective: the floor of the people on it is alpha x the ground,
             :func:`~slahmr.optim.floor.ground_floors`; elsewhere the floors fitted to stage 2's feet).
     """
-    cfg = stage3_config(cfg)
+    cfg = stage3_config(cfg, objective)
     weights = {k: float(w) for k, w in cfg["weights"].items()}
     lb = dict(lbfgs)
     if cfg.get("max_iter") is not None:
@@ -228,7 +250,9 @@ def fit_stage3(
     flags: list[str] = []
     run, horizons, slog, v, final = RunLog(), [], [], v0, _Final()
     try:
-        v, run, horizons, slog = optimise(scene, v0, weights, cfg["schedule"], cfg.get("max_steps"), lb, opt_scale)
+        v, run, horizons, slog = optimise(
+            scene, v0, weights, cfg["schedule"], cfg.get("max_steps"), lb, opt_scale, variable_scale=cfg.get("variable_scale")
+        )
         if run.diverged:
             flags.append(f"diverged at step {run.diverged_step}; kept the last good step")
         with torch.no_grad():

@@ -292,6 +292,14 @@ $defs:
       small_change: {type: number, default: 20.0, description: a loss decrease below this counts as stalled}
       neg_change: {type: number, default: 100.0, description: with a negative loss, a decrease below this counts as stalled}
 
+  stage3_variable_scale:
+    type: object
+    description: "{variable: scale} of stage 3's solver (docs/optimisation.md, \"Stage-3 solver\")"
+    propertyNames:
+      enum: [trans, root_orient, pose_z, trans_vel, root_orient_vel, joints_vel, latents, shape, floors, log_alpha,
+             frame_trans, frame_root_orient, frame_pose_z, frame_trans_vel, frame_root_orient_vel, frame_joints_vel, frame_joints]
+    additionalProperties: {type: number, exclusiveMinimum: 0}
+
   fit:
     type: object
     default: {}
@@ -390,6 +398,14 @@ $defs:
           contact_height_threshold: {type: number, minimum: 0, default: 0.08, description: "metres; contacting joints may be this far from the floor for free"}
           max_steps: {type: [integer, "null"], minimum: 1, default: null, description: "cap on the outer steps (null: the schedule's own limit, 20 + 20 (ceil(S/10) + 1))"}
           max_iter: {type: [integer, "null"], minimum: 1, default: null, description: "L-BFGS iterations per outer step (null: steps.fit.lbfgs.max_iter, officially 20)"}
+          variable_scale:
+            type: object
+            default: {}
+            description: >
+              the solver's unknown for a variable is its value / scale, x = scale u (a diagonal preconditioner of L-BFGS;
+              the objective and its minima are unchanged; docs/optimisation.md, "Stage-3 solver"); {}: the variables
+              themselves (official). The names are stage 3's variables (frame_*: the default objective's only)
+            $ref: "#/$defs/stage3_variable_scale"
           weights:
             type: object
             default: {}
@@ -431,6 +447,37 @@ $defs:
               loss: {type: boolean, default: true}
               data_ratio: {type: [number, "null"], minimum: 0, default: null}
               slack_px: {type: number, minimum: 0, default: 2.0}
+          default_objective:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: >
+              the stage-3 solver of the default objective (docs/optimisation.md, "Stage-3 solver"): settings merged over
+              these (a mapping key by key) when steps.fit.objective is default, before the fast overrides; the official
+              objective keeps the official schedule. Default: L-BFGS over the whole track from the first step (no chunked
+              horizon: the default objective evaluates all transitions in parallel anyway), 40 steps of 20 iterations, on
+              variables scaled by the Jacobi estimate of their curvature ({} here: the official solver with this objective)
+            properties:
+              max_steps: {type: [integer, "null"], minimum: 1, default: 40}
+              max_iter: {type: [integer, "null"], minimum: 1}
+              variable_scale:
+                $ref: "#/$defs/stage3_variable_scale"
+                default: {trans: 0.37, root_orient: 0.35, pose_z: 8.8, trans_vel: 0.05, root_orient_vel: 0.15, joints_vel: 0.15, latents: 36,
+                          shape: 2.2, floors: 0.077, frame_trans: 0.38, frame_root_orient: 0.82, frame_pose_z: 3.1, frame_trans_vel: 36,
+                          frame_root_orient_vel: 8.6, frame_joints_vel: 35}
+              schedule:
+                type: object
+                default: {}
+                additionalProperties: false
+                description: merged over `schedule` (same meaning)
+                properties:
+                  chunk_size: {type: [integer, "null"], minimum: 1, default: null}
+                  init_steps: {type: integer, minimum: 0, default: 40}
+                  chunk_steps: {type: integer, minimum: 1, default: 40}
+                  max_chunk_steps: {type: integer, minimum: 1, default: 40}
+                  min_chunk_steps: {type: integer, minimum: 0, default: 40}
+                  small_change: {type: number}
+                  neg_change: {type: number}
           fast:
             type: object
             default: {}

@@ -205,21 +205,31 @@ def test_whole_track_schedule_and_the_fast_mode_settings():
     assert full["weights"]["motion_prior"] == 0.075 and full["schedule"]["chunk_size"] == 10 and full["max_iter"] is None
 
 
-def test_the_default_objective_has_its_own_solver_settings_the_official_one_the_paper_s():
+# the measured option of docs/optimisation.md, "Stage-3 solver" (its scales abridged)
+SCALED_WHOLE = {
+    "max_steps": 40,
+    "schedule": {"chunk_size": None, "init_steps": 40, "chunk_steps": 40, "max_chunk_steps": 40, "min_chunk_steps": 40},
+    "variable_scale": {"trans": 0.37, "latents": 36.0, "frame_pose_z": 3.1, "frame_trans_vel": 36.0, "frame_joints_vel": 35.0},
+}
+
+
+def test_the_default_objective_may_have_its_own_solver_settings_the_official_one_never():
     st3 = step_params("fit", {})["stage3"]
+    assert st3["default_objective"] == {} and stage3_config(st3, "default") == stage3_config(st3, "official") == stage3_config(st3)
+    st3 = step_params("fit", {"stage3": {"default_objective": SCALED_WHOLE}})["stage3"]
     official = stage3_config(st3, "official")
-    assert official == stage3_config(st3) and official["schedule"]["chunk_size"] == 10 and official["variable_scale"] == {}
-    assert official["max_steps"] is None and "default_objective" not in official
+    assert official["schedule"]["chunk_size"] == 10 and official["variable_scale"] == {} and official["max_steps"] is None
+    assert "default_objective" not in official
     default = stage3_config(st3, "default")
     assert default["schedule"]["chunk_size"] is None and default["max_steps"] == 40 and default["schedule"]["init_steps"] == 40
-    assert default["variable_scale"]["frame_joints_vel"] == st3["default_objective"]["variable_scale"]["frame_joints_vel"]
-    assert default["schedule"]["small_change"] == 20.0  # merged key by key
+    assert default["variable_scale"] == SCALED_WHOLE["variable_scale"] and default["schedule"]["small_change"] == 20.0  # key by key
     fast = stage3_config({**st3, "mode": "fast"}, "default")  # fast merges last: 10 steps, still the scaled variables
     assert fast["max_steps"] == 10 and fast["schedule"]["init_steps"] == 10 and fast["variable_scale"] == default["variable_scale"]
     # a setting changed from its default wins over the block; the rest of the block still applies
-    user = stage3_config(step_params("fit", {"stage3": {"max_steps": 3, "schedule": {"init_steps": 7}, "variable_scale": {"latents": 2.0}}})["stage3"], "default")
+    over = {"default_objective": SCALED_WHOLE, "max_steps": 3, "schedule": {"init_steps": 7}, "variable_scale": {"latents": 2.0}}
+    user = stage3_config(step_params("fit", {"stage3": over})["stage3"], "default")
     assert user["max_steps"] == 3 and user["schedule"]["init_steps"] == 7 and user["schedule"]["chunk_size"] is None
-    assert user["variable_scale"]["latents"] == 2.0 and user["variable_scale"]["frame_joints_vel"] == default["variable_scale"]["frame_joints_vel"]
+    assert user["variable_scale"] == {**SCALED_WHOLE["variable_scale"], "latents": 2.0}
 
 
 def test_the_schema_knows_the_terms_and_the_objectives():
@@ -303,8 +313,8 @@ def test_a_shorter_track_counts_only_its_own_frames(start):
 
 
 def _cfg(p, **over):
-    """A short run of the chunked horizon with either objective (``default_objective: {}``: the
-    official solver, so the default objective's numbers below are those of its formulation)."""
+    """A short run of the chunked horizon with either objective (``default_objective: {}``, the
+    default: the official solver, so the default objective's numbers below are those of its formulation)."""
     fb = {**p["stage3"]["fallback"], **over.pop("fallback", {})}
     cfg = {**p["stage3"], "max_steps": 4, "max_iter": 3, "fallback": fb, "default_objective": {}, **over}
     cfg["schedule"] = {**p["stage3"]["schedule"], "chunk_size": 8, "init_steps": 2, "chunk_steps": 1}
@@ -335,9 +345,9 @@ def test_stage3_runs_grows_the_horizon_and_is_deterministic(start, objective):
     assert torch.equal(r1.state.trans, r2.state.trans) and torch.equal(r1.latents, r2.latents)
 
 
-def test_the_default_objective_s_solver_runs_the_whole_track_on_scaled_variables(start):
+def test_the_scaled_whole_track_solver_runs_the_whole_track_on_scaled_variables(start):
     chunk, _truth, _body, _prior, _s2, p = start
-    solver = {**p["stage3"]["default_objective"], "max_steps": 3, "max_iter": 3}
+    solver = {**SCALED_WHOLE, "max_steps": 3, "max_iter": 3}
     fb = {**p["stage3"]["fallback"], "data_ratio": 1e6, "slack_px": 1e3}
     cfg = {**p["stage3"], "fallback": fb, "default_objective": solver}  # the schedule at its default: the block's applies
     r1 = _fit(start, cfg, "default")

@@ -452,30 +452,27 @@ $defs:
             default: {}
             additionalProperties: false
             description: >
-              the stage-3 solver of the default objective (docs/optimisation.md, "Stage-3 solver"): settings merged over
-              these (a mapping key by key) when steps.fit.objective is default, before the fast overrides; the official
-              objective keeps the official schedule. Default: L-BFGS over the whole track from the first step (no chunked
-              horizon: the default objective evaluates all transitions in parallel anyway), 40 steps of 20 iterations, on
-              variables scaled by the Jacobi estimate of their curvature ({} here: the official solver with this objective)
+              settings merged over these (a mapping key by key) when steps.fit.objective is default, before the fast
+              overrides, over the settings left at their default (a changed one wins): another solver for the default
+              objective (docs/optimisation.md, "Stage-3 solver"). {} (default): the official schedule, as the official
+              objective. Measured option (docs/benchmarks.md, "Stage 3 in minutes"): whole-track L-BFGS for 40 steps on
+              Jacobi-scaled unknowns, 2.6-4.6x fewer evaluations; better on the 2 x 60 bench problem, 12-26 % worse
+              W-/WA-MPJPE on the 4 x 100 one
             properties:
-              max_steps: {type: [integer, "null"], minimum: 1, default: 40}
+              max_steps: {type: [integer, "null"], minimum: 1}
               max_iter: {type: [integer, "null"], minimum: 1}
               variable_scale:
                 $ref: "#/$defs/stage3_variable_scale"
-                default: {trans: 0.37, root_orient: 0.35, pose_z: 8.8, trans_vel: 0.05, root_orient_vel: 0.15, joints_vel: 0.15, latents: 36,
-                          shape: 2.2, floors: 0.077, frame_trans: 0.38, frame_root_orient: 0.82, frame_pose_z: 3.1, frame_trans_vel: 36,
-                          frame_root_orient_vel: 8.6, frame_joints_vel: 35}
               schedule:
                 type: object
-                default: {}
                 additionalProperties: false
                 description: merged over `schedule` (same meaning)
                 properties:
-                  chunk_size: {type: [integer, "null"], minimum: 1, default: null}
-                  init_steps: {type: integer, minimum: 0, default: 40}
-                  chunk_steps: {type: integer, minimum: 1, default: 40}
-                  max_chunk_steps: {type: integer, minimum: 1, default: 40}
-                  min_chunk_steps: {type: integer, minimum: 0, default: 40}
+                  chunk_size: {type: [integer, "null"], minimum: 1}
+                  init_steps: {type: integer, minimum: 0}
+                  chunk_steps: {type: integer, minimum: 1}
+                  max_chunk_steps: {type: integer, minimum: 1}
+                  min_chunk_steps: {type: integer, minimum: 0}
                   small_change: {type: number}
                   neg_change: {type: number}
           fast:

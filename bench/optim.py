@@ -12,7 +12,8 @@ prior and initial-state GMM (default the shipped open ones), and prints one ``na
 line: time per stage, evaluations, and W-MPJPE / WA-MPJPE / PA-MPJPE / accel (14 evaluation
 joints, mm; accel in m/s^2) of the initialisation and of each stage, and the scale error
 |alpha / alpha_true - 1|. ``seconds`` is the total of the stages run; ``stage3_cpu_seconds``
-the process CPU time of stage 3 (less sensitive to other load on the machine).
+the process CPU time of stage 3 (less sensitive to other load on the machine); ``maxrss_mb``
+the process's peak resident memory.
 
 ``--stages 3`` alone still runs stages 1 and 2 first (stage 3 starts from stage 2); the
 unprefixed ``w_mpjpe_mm=`` ... lines are those of the last stage run. ``--stage2-cache FILE.pt``
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import time
 from pathlib import Path
 
@@ -162,6 +164,7 @@ def main() -> None:
         out["true_alpha"] = prob.true_alpha
         out["scale_err"] = abs(alpha / prob.true_alpha - 1)
     out["seconds"] = total
+    out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # peak resident memory of this process (Linux: KiB)
     out.update(last)
     for k, v in out.items():
         print(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")

@@ -11,11 +11,12 @@ of variables over a horizon, and the variables' own ``leaves`` / ``detached``. A
 (Gauss-Newton on the terms' residuals, say) can replace :func:`optimise` without touching them.
 
 **Variable scales** (``steps.fit.stage3.variable_scale``): L-BFGS starts every memory from a
-multiple of the identity, so variables of very different curvature (the state velocities, in m/s
-and weighted ``1 / fps^2`` by the continuity term, next to positions in metres) make it crawl.
-With a scale ``s`` for a variable the optimiser's unknown is ``u = x / s`` (``x = s u`` at every
-evaluation): a diagonal preconditioner, the same objective and minima, another path to them.
-No scale (the official setting) leaves the variables themselves as the unknowns.
+multiple of the identity, so variables of very different curvature (with the default objective
+the Hessian's diagonal spans five orders of magnitude, first-frame velocities ~10^6 to the
+latents ~4: docs/optimisation.md, "Stage-3 solver") make it crawl. With a scale ``s`` for a
+variable the optimiser's unknown is ``u = x / s`` (``x = s u`` at every evaluation): a diagonal
+preconditioner, the same objective and minima, another path to them. No scale (the default)
+leaves the variables themselves as the unknowns, on the same floating-point path as before.
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ def optimise(
     desc: str = "stage 3 (motion prior)",
     variable_scale: Mapping[str, float] | None = None,
 ) -> Solved:
-    """Minimise ``sum_k w_k term_k`` from ``v0`` over the chunked horizon.
+    """Minimise ``sum_k w_k term_k`` from ``v0`` over the horizon schedule.
 
     Args:
         schedule: ``steps.fit.stage3.schedule``; max_steps: cap on the outer steps (None: the

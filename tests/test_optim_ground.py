@@ -201,7 +201,12 @@ def test_official_stage2_reproduces_main():
     6539a70 (before the default objective changed stage 2)."""
     from stage3_models import stage2_start
 
-    _chunk, _truth, _body, _prior, s2, _p = stage2_start()
+    n = torch.get_num_threads()
+    torch.set_num_threads(2)  # the numbers were recorded with 2 torch threads (float64 reductions' order; 1 thread ends elsewhere)
+    try:
+        _chunk, _truth, _body, _prior, s2, _p = stage2_start()
+    finally:
+        torch.set_num_threads(n)
     got = (s2.run.history["total"][-1], s2.alpha, float(s2.trans.sum()), float(s2.shape.sum()), float(s2.pose_z.abs().sum()))
     want = (0.7362058578777784, 0.9134590355608694, 266.2689465702531, 0.049502524803880836, 602.8257772321901)
     assert got == pytest.approx(want, rel=1e-9, abs=1e-12)

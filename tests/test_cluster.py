@@ -75,7 +75,7 @@ def test_cluster_conda_env_installs_this_checkout(tmp_path, monkeypatch):
     pip = next(d["pip"] for d in yaml.safe_load(copy.read_text())["dependencies"] if isinstance(d, dict))
     (editable,) = [line for line in pip if line.startswith("-e")]
     # the workflow sets SLAHMR_ROOT to its own folder before any environment is created
-    assert 'os.environ["SLAHMR_ROOT"] = workflow.basedir' in (REPO / "workflow" / "rules" / "common.smk").read_text()
+    assert "os.environ.update(SLAHMR_ROOT=workflow.basedir)" in (REPO / "workflow" / "rules" / "common.smk").read_text()
     monkeypatch.setenv("SLAHMR_ROOT", str(REPO))
     (_, line), = expand_env_variables([(1, editable)])
     target = (copy.parent / line.split(maxsplit=1)[1]).resolve()  # a relative path: against the copy's folder

@@ -77,14 +77,19 @@ def test_fast_pan_swaps_on_image_cues_and_not_on_world_cues():
     assert switches(a, truth) == 0 and set(a.tolist()) == {0, 1}
 
 
-def test_a_camera_jump_needs_the_right_scale():
-    # the camera slides 1 m sideways between frames 9 and 10; SfM translations are 4 units per metre
-    T = 20
+def camera_jump(T=20):
+    """Two people standing 1 m apart, 5 m away; the camera slides 1 m sideways between frames 9 and
+    10 (metric translations ``t_m``; the tests' SfM units are 4 per metre). (obs, truth, R, t_m)."""
     people = np.zeros((2, T, 3))
     people[0], people[1] = [0, 0, 5], [1.0, 0, 5]
     R, _ = still(T)
     t_m = -np.where(np.arange(T)[:, None] >= 10, [1.0, 0, 0], [0.0, 0, 0])
     obs, truth = scene(people, R, t_m)
+    return obs, truth, R, t_m
+
+
+def test_a_camera_jump_needs_the_right_scale():
+    obs, truth, R, t_m = camera_jump()
     assert switches(associate(obs, AssociateParams(w_3d=0)), truth) == 2
     assert switches(associate(obs, AssociateParams(), Cameras(R, 4 * t_m, alpha=1.0)), truth) == 2  # alpha = 1: 3 m off
     a = associate(obs, AssociateParams(), Cameras(R, 4 * t_m, alpha=0.25))  # the fits' alpha: metric again

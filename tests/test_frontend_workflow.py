@@ -159,16 +159,11 @@ class _Art(dict):
 
 
 def test_tracking_rows_on_a_camera_jump_need_the_fits_alpha():
-    # the camera slides 1 m sideways between frames 9 and 10, SfM translations are 4 units per metre
     from slahmr.frontend.metrics import sequence_tracking
-    from test_frontend_associate import scene, still
+    from test_frontend_associate import camera_jump
 
-    T = 20
-    people = np.zeros((2, T, 3))
-    people[0], people[1] = [0, 0, 5], [1.0, 0, 5]
-    R, _ = still(T)
-    t_m = -np.where(np.arange(T)[:, None] >= 10, [1.0, 0, 0], [0.0, 0, 0])
-    obs, truth = scene(people, R, t_m)
+    obs, truth, R, t_m = camera_jump()
+    T = len(R)
     D = len(obs.frame)
     det = _Art({"frame": obs.frame, "boxes": obs.boxes, "keypoints": obs.keypoints, "cam_root": obs.loc,
                 "presence": np.ones(D), "parent": np.full(D, -1), "masks": np.full((T, 4, 4), -1, np.int8)},

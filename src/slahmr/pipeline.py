@@ -32,7 +32,6 @@ from .datasets.base import window_chunk_names
 PER_SEQUENCE_STEPS = ("frames", "detections", "tracks", "keypoints")
 PER_CHUNK_STEPS = ("cameras", "stage1", "stage2", "stage3", "evaluate")
 FIT_STAGES = (1, 2, 3)  # the stages the default run fits
-EXPORT_PHASES = ("init", "stage1", "stage2", "stage3")
 
 log = logging.getLogger(__name__)
 

@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -106,5 +107,12 @@ def test_step_params_and_params_argument(tmp_path):
     assert parse_params_arg(f"@{f}") == {"fps": 5}
     with pytest.raises(ConfigError, match="not valid JSON"):
         parse_params_arg("{fps:")
+    # a JSON file reads as JSON: exponent floats are numbers (PyYAML's YAML 1.1 reads 1e-09 as a string)
+    params = {"lbfgs": {"tolerance_change": 1e-09, "lr": 1.0}, "big": -2e5, "text": "1e-3", "n": 3}
+    j = tmp_path / "p.json"
+    j.write_text(json.dumps(params))
+    assert parse_params_arg(str(j)) == params == parse_params_arg(json.dumps(params))
+    j.write_text(json.dumps({"lbfgs": params["lbfgs"]}))
+    assert step_params("fit", parse_params_arg(str(j)))["lbfgs"]["tolerance_change"] == 1e-09
     with pytest.raises(ConfigError, match="unknown step"):
         step_params("nope")

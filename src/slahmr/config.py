@@ -12,6 +12,7 @@ import difflib
 import functools
 import json
 import os
+import re
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -24,8 +25,30 @@ from . import ConfigError, InputError
 from .priors.resolve import check_priors
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 / JSON floats: ``1e-9`` and ``1E+3`` are numbers (YAML 1.1,
+    PyYAML's default, wants a dot, ``1.0e-9``, and reads ``1e-9`` as a string), so a JSON file reads
+    as JSON does."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def load_yaml_text(text: str) -> Any:
+    """YAML (or JSON) text -> Python values (:class:`_Loader`: exponent floats are numbers)."""
+    return yaml.load(text, Loader=_Loader)
+
+
 def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None = None) -> Any:
-    """The content of a YAML (or JSON) file, None for an empty one.
+    """The content of a YAML (or JSON) file, None for an empty one (:func:`load_yaml_text`).
 
     Raises:
         ``error`` (default :class:`~slahmr.InputError`) naming the file (and ``what`` it should be)
@@ -34,7 +57,7 @@ def read_yaml(path: str | os.PathLike, what: str, error: type[Exception] | None 
     error = error or InputError
     path = Path(path)
     try:
-        return yaml.safe_load(path.read_text())
+        return load_yaml_text(path.read_text())
     except FileNotFoundError:
         raise error(f"{path}: {what} not found") from None
     except yaml.YAMLError as e:

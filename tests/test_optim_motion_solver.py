@@ -72,3 +72,18 @@ def test_scaled_and_unscaled_reach_the_same_minimum_the_scaled_one_sooner():
             want = prob.b[k] if k in prob.b else getattr(v0, k)
             torch.testing.assert_close(getattr(r.vars, k), want, rtol=0, atol=1e-6, msg=lambda m, name=name, k=k: f"{name} {k}: {m}")
     assert runs["jacobi"].run.evaluations < runs["plain"].run.evaluations
+
+
+def test_fixed_variables_keep_their_values_the_others_reach_the_minimum():
+    gen = torch.Generator().manual_seed(2)
+    v0 = _vars(gen)
+    prob = Quadratic(v0, gen)
+    w = {k: 1.0 for k in prob.CURVATURE}
+    r = optimise(prob, v0, w, WHOLE, None, LBFGS, True, fixed=("trans", "shape"))
+    assert torch.equal(r.vars.trans, v0.trans) and torch.equal(r.vars.shape, v0.shape)  # held, though trans enters the objective
+    for k in ("joints_vel", "latents", "log_alpha"):
+        torch.testing.assert_close(getattr(r.vars, k), prob.b[k], rtol=0, atol=1e-6)
+    _, params = scaled_leaves(v0, True, {}, ("shape",))
+    assert len(params) == len(v0.names()) - 1
+    with pytest.raises(ValueError, match="fixed: unknown variable"):
+        scaled_leaves(v0, True, {}, ("frame_shape",))

@@ -52,14 +52,16 @@ class Solved(NamedTuple):
     schedule_log: list  # (step, horizon, event) of the schedule
 
 
-def scaled_leaves(v0: MotionVars, opt_scale: bool, scales: Mapping[str, float]) -> tuple[Callable[[], MotionVars], list[Tensor]]:
+def scaled_leaves(
+    v0: MotionVars, opt_scale: bool, scales: Mapping[str, float], fixed: tuple[str, ...] = ()
+) -> tuple[Callable[[], MotionVars], list[Tensor]]:
     """The optimiser's unknowns and the map back to the variables (module docstring, variable scales).
 
     Returns ``(variables, params)``: ``variables()`` is the :class:`MotionVars` at the current
     ``params`` (a variable with scale 1 or none is its own leaf, so unscaled runs are unchanged).
     Raises ValueError for a scale of an unknown variable or not > 0.
     """
-    v, params = v0.leaves(opt_scale)
+    v, params = v0.leaves(opt_scale, fixed)
     names = v.names()
     bad = sorted(k for k, s in scales.items() if k not in names or not float(s) > 0)
     if bad:
@@ -89,6 +91,7 @@ def optimise(
     opt_scale: bool,
     desc: str = "stage 3 (motion prior)",
     variable_scale: Mapping[str, float] | None = None,
+    fixed: tuple[str, ...] = (),
 ) -> Solved:
     """Minimise ``sum_k w_k term_k`` from ``v0`` over the horizon schedule.
 
@@ -96,11 +99,12 @@ def optimise(
         schedule: ``steps.fit.stage3.schedule``; max_steps: cap on the outer steps (None: the
             schedule's own limit); lbfgs: ``lr``, ``max_iter``, ``history_size``,
             ``tolerance_change``; opt_scale: ``log_alpha`` is a variable; variable_scale:
-            ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none).
+            ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none); fixed: variables
+            held at their values in ``v0`` (``steps.fit.stage3.fixed``).
     Raises:
         FloatingPointError when the initial loss is not finite.
     """
-    variables, params = scaled_leaves(v0, opt_scale, variable_scale or {})
+    variables, params = scaled_leaves(v0, opt_scale, variable_scale or {}, tuple(fixed))
     sched = HorizonSchedule.from_config(problem.S, schedule)
     n_steps = sched.num_steps if max_steps is None else min(sched.num_steps, int(max_steps))
     w_pose = float(weights.get("pose_prior", 0.0))

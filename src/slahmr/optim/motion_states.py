@@ -75,12 +75,19 @@ class MotionVars:
     def detached(self) -> MotionVars:
         return MotionVars(**{k: getattr(self, k).detach().clone() for k in self.names()})
 
-    def leaves(self, opt_scale: bool) -> tuple[MotionVars, list[Tensor]]:
-        """Fresh contiguous leaves and the list of those to optimise (``log_alpha`` if ``opt_scale``)."""
+    def leaves(self, opt_scale: bool, fixed: tuple[str, ...] = ()) -> tuple[MotionVars, list[Tensor]]:
+        """Fresh contiguous leaves and the list of those to optimise (``log_alpha`` if ``opt_scale``;
+        never the names in ``fixed``, which keep their initial values).
+
+        Raises ValueError for a name in ``fixed`` that is not a variable.
+        """
         v = MotionVars(**{k: getattr(self, k).detach().clone().contiguous() for k in self.names()})
+        bad = sorted(set(fixed) - set(v.names()))
+        if bad:
+            raise ValueError(f"fixed: unknown variable {bad} (variables: {v.names()})")
         params = []
         for k in v.names():
-            if k != "log_alpha" or opt_scale:
+            if (k != "log_alpha" or opt_scale) and k not in fixed:
                 getattr(v, k).requires_grad_()
                 params.append(getattr(v, k))
         return v, params

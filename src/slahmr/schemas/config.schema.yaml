@@ -441,6 +441,14 @@ $defs:
           contact_height_threshold: {type: number, minimum: 0, default: 0.08, description: "metres; contacting joints may be this far from the floor for free"}
           max_steps: {type: [integer, "null"], minimum: 1, default: null, description: "cap on the outer steps (null: the schedule's own limit, 20 + 20 (ceil(S/10) + 1))"}
           max_iter: {type: [integer, "null"], minimum: 1, default: null, description: "L-BFGS iterations per outer step (null: steps.fit.lbfgs.max_iter, officially 20)"}
+          fixed:
+            type: array
+            items: {type: string}
+            uniqueItems: true
+            default: []
+            description: >
+              stage 3's variables held at their initial value (stage 2's), e.g. [shape] (the names as in
+              variable_scale); []: every variable optimised (official)
           variable_scale:
             type: object
             default: {}
@@ -504,6 +512,7 @@ $defs:
             properties:
               max_steps: {type: [integer, "null"], minimum: 1}
               max_iter: {type: [integer, "null"], minimum: 1}
+              fixed: {type: array, items: {type: string}, uniqueItems: true}
               variable_scale:
                 $ref: "#/$defs/stage3_variable_scale"
               schedule:

@@ -145,7 +145,6 @@ def evaluate_files(
     body_cfg: Mapping[str, Any] | None = None,
 ) -> ChunkEvaluation:
     """Evaluate one chunk and write ``evaluate.h5``. ``stages``: stage name -> artifact path."""
-    torch.set_num_threads(1)  # tiny Umeyama fits: threading only adds synchronisation
     p = step_params("evaluate", params)
     body_p = section_params("body", body_cfg or {})
     protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
@@ -191,6 +190,7 @@ def add_arguments(ap) -> None:
 
 
 def run(args) -> int:
+    torch.set_num_threads(1)  # tiny Umeyama fits: threading only adds synchronisation (the process's setting, so here, not in the library)
     ev = evaluate_files(
         dataset_spec=parse_params_arg(args.dataset_spec, "--dataset-spec"), seq=args.seq, chunk=args.chunk, frames=args.frames,
         keypoints=args.keypoints, stages={"stage1": args.stage1, "stage2": args.stage2, "stage3": args.stage3},

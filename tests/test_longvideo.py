@@ -208,7 +208,7 @@ def test_longvideo_workflow_dry_run_shows_windows_and_stitch(tmp_path):
                          "options": {"preset": "none", "specs": specs}}]}  # fmt: skip
     p = tmp_path / "config.yaml"
     p.write_text(yaml.safe_dump(cfg))
-    r = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--cores", "1", "--configfile", str(p)], cwd=REPO,
+    r = subprocess.run([sys.executable, "-m", "snakemake", "-n", "-p", "--cores", "1", "--configfile", str(p)], cwd=REPO,
                        capture_output=True, text=True, check=False)  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = r.stdout
@@ -216,6 +216,8 @@ def test_longvideo_workflow_dry_run_shows_windows_and_stitch(tmp_path):
         assert f"walk700/{c}/stage3.h5" in out and f"walk700/{c}/cameras.h5" in out
     assert "rule stitch:" in out and "walk700/stitch.h5" in out
     assert "--window 0-300=" in out or "stitch" in out
+    fits = [line for line in out.splitlines() if "slahmr fit " in line]
+    assert len(fits) == 9 and all("--allow-empty" in line for line in fits)  # a window without people: its cameras alone
     counts = dict(line.split() for line in out.splitlines() if line.strip() and line.split()[0] in ("cameras", "stage3", "stitch", "tracks")
                   and len(line.split()) == 2)  # fmt: skip
     assert counts == {"tracks": "1", "cameras": "3", "stage3": "3", "stitch": "1"}
@@ -319,3 +321,97 @@ def test_longvideo_camera_cue_with_a_still_camera():
     assert d["window_scale_cameras"][1] == pytest.approx(1.0, abs=1e-9)  # from the joints
     np.testing.assert_allclose(d["joints"], truth["joints"], atol=1e-6)
     np.testing.assert_allclose(camera_centers(d["cam_R"], d["cam_t"]), truth["centres"], atol=1e-6)
+
+
+# ---- windows without people ------------------------------------------------------------------
+
+
+def test_longvideo_window_without_people_is_carried_by_its_cameras():
+    """A middle window without people (fitted at alpha 1: its SfM world, here 1.7x the metric one)
+    takes its scale and place from its neighbours through the shared cameras; the cameras cover
+    every frame, the people's windows are joined through it; flagged per window."""
+    truth = _truth()
+    wins = [_window(truth, "0-70", 0, 70, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0),
+            _window(truth, "50-120", 50, 120, _sim(1.7, [0.1, -0.7, 0.2], [1.0, -0.3, 2.0]), 1.0, drop=(0, 1)),
+            _window(truth, "90-160", 90, 160, _sim(1.2, [-0.3, 1.2, 0.1], [-2.0, 0.5, 0.7]), 1.0)]  # fmt: skip
+    assert [w.people for w in wins] == [2, 0, 2]
+    for align in ("cameras", "joints"):  # no shared joints with the empty window: both take the cameras
+        d = stitch_windows(wins, 160, align)
+        np.testing.assert_allclose(camera_centers(d["cam_R"], d["cam_t"]), truth["centres"], atol=1e-6)  # all 160 frames
+        np.testing.assert_allclose(d["cam_R"], truth["cam_R"], atol=1e-6)
+        np.testing.assert_allclose(d["window_scale"], [1.0, 1.7, 1.2], rtol=1e-9)
+        assert d["window_people"].tolist() == [2, 0, 2] and d["window_scale_from"].tolist() == ["people", "neighbour", "people"]
+        assert d["anchor"] == "0-70" and np.isnan(d["window_alpha"][1]) and d["alpha_spread"] == pytest.approx(0.0)
+        assert np.isnan(d["align_rms_m"][1:]).all()  # no person shared with the empty window
+        m = d["track_mask"]
+        assert m[:, :70].all() and not m[:, 70:90].any() and m[:, 90:].all()  # nobody fitted 70-90
+        np.testing.assert_allclose(d["joints"][m], truth["joints"][m], atol=1e-6)
+        np.testing.assert_allclose(d["floor_offset_m"][[0, 2]], 0.0, atol=1e-6)
+
+
+def test_longvideo_first_or_every_window_without_people():
+    """An empty first window: the world is the first window with people (the anchor), the empty
+    one mapped into it backwards; no window with people: nothing gives a metric scale, an error."""
+    truth = _truth()
+    S0 = _sim(0.6, [0.2, 0.1, 0.0], [0.3, 0.2, -0.1])
+    wins = [_window(truth, "0-70", 0, 70, S0, 1.0, drop=(0, 1)), _window(truth, "50-160", 50, 160, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0)]
+    d = stitch_windows(wins, 160, "cameras")
+    assert d["anchor"] == "50-160" and d["window_scale_from"].tolist() == ["neighbour", "people"]
+    assert d["window_scale"][0] == pytest.approx(0.6, rel=1e-9) and d["window_scale"][1] == pytest.approx(1.0)
+    np.testing.assert_allclose(camera_centers(d["cam_R"], d["cam_t"]), truth["centres"], atol=1e-6)
+    assert not d["track_mask"][:, :50].any() and d["track_mask"][:, 50:].all()
+    np.testing.assert_allclose(d["joints"][:, 50:], truth["joints"][:, 50:], atol=1e-6)
+    empty = [_window(truth, "0-100", 0, 100, S0, 1.0, drop=(0, 1)), _window(truth, "60-160", 60, 160, S0, 1.0, drop=(0, 1))]
+    with pytest.raises(ValueError, match="no window has people"):
+        stitch_windows(empty, 160)
+
+
+def test_longvideo_fit_writes_a_window_without_people(tmp_path):
+    """``slahmr fit --allow-empty`` (the workflow passes it for windows) on a chunk whose only track
+    is too short: stages 1-3 write valid artifacts without people (B = 0, the chunk's cameras at
+    alpha 1, flag no_people), which the stitch joins; without the flag it is an error, as before."""
+    from optim_problem import make_problem, write_chunk_artifacts
+    from slahmr import artifacts
+    from slahmr.optim.fit import run_fit
+    from slahmr.stitch.step import stitch_files
+    from stage3_models import tiny_init_gmm, tiny_motion
+    from toy_body import IdentityPosePrior
+
+    chunk, _, body = make_problem(B=1, T=15)  # 15 detected frames <= 20: no usable track
+    paths = write_chunk_artifacts(tmp_path, chunk)
+    params = {"dtype": "float64", "threads": 1}
+    models = (body, IdentityPosePrior())
+    with pytest.raises(InputError, match="no track has more than 20"):
+        run_fit(1, *paths.values(), tmp_path / "x.h5", params=params, models=models)
+    run_fit(1, *paths.values(), tmp_path / "stage1.h5", params=params, models=models, allow_empty=True)
+    run_fit(2, *paths.values(), tmp_path / "stage2.h5", init=tmp_path / "stage1.h5", params=params, models=models, allow_empty=True)
+    s3 = run_fit(3, *paths.values(), tmp_path / "stage3.h5", init=tmp_path / "stage2.h5", params=params,
+                 models=(*models, tiny_motion(), tiny_init_gmm()), allow_empty=True)  # fmt: skip
+    assert s3.dims["B"] == 0 and s3.dims["T"] == 15 and float(s3["alpha"]) == 1.0
+    assert s3.attrs["flags"][0].startswith("no_people:") and "000" in s3.attrs["dropped_tracks"]
+    np.testing.assert_allclose(s3["cam_t"], chunk.cam_t.numpy(), rtol=1e-6)
+    # stitched after a window with people on frames 0-10 of the same 20 frames (frames.h5), whose
+    # cameras on the 5 shared frames are the empty window's: the stitched cameras cover all 20
+    s2 = artifacts.read(tmp_path / "stage2.h5", "stage2")
+    fi = s2["frame_index"]
+    assert fi.tolist() == list(range(5, 20)) and s2.dims["B"] == 0
+    w = _window(_truth(N=20), "0-10", 0, 10, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0)
+    cam_R, cam_t = np.empty((10, 3, 3)), np.empty((10, 3))
+    cam_R[5:], cam_t[5:] = s2["cam_R"][:5], s2["cam_t"][:5]
+    cam_R[:5], cam_t[:5] = s2["cam_R"][0], s2["cam_t"][0]
+    w = Window(**{**w.__dict__, "cam_R": cam_R, "cam_t": cam_t})
+    people = _write_stage(tmp_path / "0-10" / "stage2.h5", w, backend="toy")
+    a = stitch_files([("0-10", people), ("5-20", tmp_path / "stage2.h5")], paths["frames"], tmp_path / "stitch.h5", stage="stage2")
+    assert a["window_people"].tolist() == [2, 0] and a["window_scale_from"].tolist() == ["people", "neighbour"]
+    assert a.attrs["anchor"] == "0-10" and any(f.startswith("5-20: no_people:") for f in a.attrs["flags"])
+    centres = camera_centers(a["cam_R"].astype(np.float64), a["cam_t"].astype(np.float64))
+    assert centres.shape == (20, 3) and np.isfinite(centres).all()
+    np.testing.assert_allclose(centres[10:], camera_centers(s2["cam_R"][5:].astype(np.float64), s2["cam_t"][5:].astype(np.float64)), atol=1e-4)
+    assert a["track_mask"][:, :10].all() and not a["track_mask"][:, 10:].any()
+    # the window's own exports: no person, its cameras and world
+    from slahmr.evaluation.export_cli import export_chunk
+
+    written = export_chunk({k: tmp_path / f"{k}.h5" for k in ("stage1", "stage2", "stage3")}, paths["frames"], tmp_path / "out",
+                           outputs=("npz", "bvh", "camera"), body=body)  # fmt: skip
+    assert sorted(p.name for p in written) == ["camera.glb", "world.json", "world_results_init.npz", "world_results_stage1.npz",
+                                                "world_results_stage2.npz", "world_results_stage3.npz"]  # fmt: skip

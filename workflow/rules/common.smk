@@ -214,6 +214,13 @@ def export_inputs(wildcards):
     return out
 
 
+def fit_init_args(wildcards, input):
+    """A fit's ``--init <path>`` (stages 2 and 3), and ``--allow-empty`` for a window of a long sequence: a window
+    without people is fitted as its cameras alone (docs/long_videos.md). One params value, unchanged for other chunks."""
+    empty = " --allow-empty" if wildcards.chunk in PLAN.windows(wildcards.dataset, wildcards.seq) else ""
+    return (optional_input_arg("init")(wildcards, input) + empty).strip()
+
+
 def stitch_inputs(wildcards):
     """The last stage's artifact of every window of a long sequence (slahmr.pipeline.Plan.stitch_windows)."""
     return list(PLAN.stitch_windows(wildcards.dataset, wildcards.seq).values())

@@ -19,7 +19,7 @@ for _stage in FIT_STAGES:
             f"{WORK}/{{dataset}}/{{seq}}/{{chunk}}/stage{_stage}.h5",
         params:
             stage=_stage,
-            init=optional_input_arg("init"),
+            init=fit_init_args,
             fit=fit_params,
             body=body_section,
             priors=priors_section,

@@ -165,7 +165,7 @@ def make_world_results(
         a = np.array(data[k], np.float64)
         if a.shape[:2] != (B, T):
             raise InputError(f"{k} must start with (B, T) = {(B, T)} like track_mask, got shape {a.shape}")
-        bad = ~np.isfinite(a).reshape(B, T, -1).all(-1)
+        bad = ~np.isfinite(a).all(axis=tuple(range(2, a.ndim)))
         if (bad & mask).any():
             b, t = np.argwhere(bad & mask)[0]
             raise InputError(f"{k}: non-finite value inside the track mask (track {b}, frame {t})")

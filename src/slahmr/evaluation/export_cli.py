@@ -51,8 +51,8 @@ _VERTEX_BATCH = 32  # frames per body-model call when meshing (bounds the skinni
 
 def stage_floor(art: artifacts.Artifact) -> tuple[np.ndarray, float] | None:
     """(up normal (3,), offset) of the stage's first floor plane ``n · x = d``; None for stages
-    without a floor (1, 2). Stage 3 stores ``floor_planes (F, 3)``; the first one is used."""
-    if "floor_planes" not in art:
+    without a floor (1, 2, or a stage 3 without people). Stage 3 stores ``floor_planes (F, 3)``; the first one is used."""
+    if "floor_planes" not in art or not len(art["floor_planes"]):
         return None
     n, d = floor_from_vector(torch.as_tensor(np.asarray(art["floor_planes"], np.float64)[0]))
     return n.numpy(), float(d)
@@ -145,9 +145,11 @@ def write_phase_results(
 def write_bvh_files(d: PhaseData, world: BvhWorld, body, track_ids: Sequence[str], fps: float, out_dir: Path) -> list[Path]:
     """``bvh/<track>.bvh`` of every track with at least two frames, and ``bvh/world.json``."""
     shape = torch.as_tensor(d.params["shape"], dtype=torch.float64)
+    written = []
+    if len(track_ids) == 0:  # a chunk without people (a window of a long video): the world only
+        return [_write_json(out_dir / "bvh" / "world.json", world.to_json(d.phase.export))]
     with torch.no_grad():
         rest = body.rest_joints(shape).numpy()  # (B,22,3) model frame
-    written = []
     for b, tid in enumerate(track_ids):
         idx = np.flatnonzero(d.track_mask[b])
         if idx.size < 2:

@@ -18,6 +18,9 @@ def add_arguments(p) -> None:
     p.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
     p.add_argument("--priors", help=f"the configuration's priors section: {JSON_OPTION}")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0; the workflow passes the configuration's seed)")
+    p.add_argument("--allow-empty", action="store_true",
+                   help="a chunk without a usable track writes an artifact without people (flag no_people) instead of failing; "
+                   "the workflow passes it for the windows of a long video (docs/long_videos.md)")
     p.add_argument("--threads", type=int, help="torch threads (default: steps.fit.threads of --params; the workflow passes the rule's threads)")
 
 
@@ -28,7 +31,7 @@ def run(args) -> int:
     art = _fit.run_fit(
         args.stage, args.frames, args.tracks, args.keypoints, args.cameras, args.out,
         init=args.init, params=params, body_cfg=parse_params_arg(args.body, "--body"),
-        priors_cfg=parse_params_arg(args.priors, "--priors"), seed=args.seed,
+        priors_cfg=parse_params_arg(args.priors, "--priors"), seed=args.seed, allow_empty=args.allow_empty,
     )
     a = art.attrs
     extra = ""

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from .. import InputError, artifacts
@@ -29,7 +30,7 @@ from .io import (
 )
 from .scene import load_chunk
 from .stage3 import fit_stage3
-from .stages import StageGround, fit_stage1, fit_stage2, initial_state, world_joints
+from .stages import FitState, StageGround, fit_stage1, fit_stage2, initial_state, world_joints
 
 log = logging.getLogger(__name__)
 
@@ -79,12 +80,15 @@ def run_fit(
     seed: int = 0,
     models=None,
     ground: Ground | None = None,
+    allow_empty: bool = False,
 ) -> artifacts.Artifact:
     """Run stage 1, 2 or 3 and write its artifact.
 
     ``models`` reuses loaded models: (body, pose prior) for stages 1-2, (body, pose prior,
     motion prior, initial-state GMM) for stage 3. ``ground`` replaces the cameras artifact's
-    ground plane (benchmarks: a known plane; the pipeline never passes one).
+    ground plane (benchmarks: a known plane; the pipeline never passes one). A chunk without a
+    usable track is an error, or with ``allow_empty`` (the windows of a long video) an artifact
+    without people (:func:`write_empty_stage`).
     """
     if stage not in (1, 2, 3):
         raise InputError(f"stage {stage}: slahmr fit runs stages 1, 2 and 3")
@@ -97,12 +101,17 @@ def run_fit(
             motion, init_gmm, motion_desc = load_motion_models(priors_cfg, dtype)
             models = (*models, motion, init_gmm)
     body, prior = models[:2]
-    chunk = load_chunk(frames, tracks, keypoints, cameras, p["min_track_frames"], p["max_tracks"], dtype=dtype)
+    chunk = load_chunk(frames, tracks, keypoints, cameras, p["min_track_frames"], p["max_tracks"], dtype=dtype, allow_empty=allow_empty)
     log.info("%s: %d tracks x %d frames (%s cameras)", out, chunk.B, chunk.T, chunk.camera_method)
     inputs = {"frames": frames, "tracks": tracks, "keypoints": keypoints, "cameras": cameras}
     scene_ground = stage_ground(cameras, ground, p["ground"])
     flags: list[str] = []
     record = {"fit": p, "body": dict(body_cfg or {}), "priors": dict(priors_cfg or {}), "seed": seed}
+    if chunk.B == 0:
+        if init is not None:
+            inputs["init"] = init
+        return write_empty_stage(stage, chunk, out, getattr(body, "name", "?"), getattr(prior, "kind", "?"), motion_desc, scene_ground,
+                                 record, inputs, p["min_track_frames"])
     if stage == 1:
         state, base = initial_state(chunk, body, prior)
         result = fit_stage1(chunk, body, state, p["stage1"], p["lbfgs"], p["sigma_px"])
@@ -138,6 +147,38 @@ def run_fit(
         " (diverged)" if result.run.diverged else "",
     )
     return art
+
+
+NO_PEOPLE = "no_people"  # the flag of a stage artifact without people (B = 0)
+
+
+def write_empty_stage(stage: int, chunk, out, body_backend: str, pose_prior: str, motion_desc: str, scene_ground: StageGround,
+                      record, inputs, min_track_frames: int) -> artifacts.Artifact:
+    """The stage artifact of a chunk without people (B = 0; a window of a long video whose tracks
+    are too short, or absent): nothing is fitted, the cameras are the chunk's at alpha = 1 (SfM
+    units: no person gives a scale; the stitch scales the window from its neighbours, docs/long_videos.md),
+    flagged ``no_people: ...``."""
+    T = chunk.T
+    z = lambda *shape: torch.zeros((0, T) + shape, dtype=chunk.cam_R.dtype)
+    state = FitState(z(3), z(3), z(0), z(21, 3), torch.zeros((0, 0), dtype=chunk.cam_R.dtype), torch.zeros((), dtype=chunk.cam_R.dtype))
+    state.run.ground = ground_summary(scene_ground.ground, scene_ground.reason, False, False)
+    why = (f"{NO_PEOPLE}: no track has more than {min_track_frames} detected frames "
+           f"({len(chunk.dropped)} dropped); cameras only, alpha 1 (SfM units)")
+    data = stage_data(chunk, state, z(22, 3), np.zeros(0))
+    attrs = stage_attrs(stage, chunk, state.run, body_backend, pose_prior, [why])
+    if stage == 1:
+        data.update({k: z(*shape) for k, shape in (("baseline/phalp_joints", (22, 3)), ("baseline/init_joints", (22, 3)),
+                     ("baseline/init_root_orient", (3,)), ("baseline/init_trans", (3,)), ("baseline/init_pose_body", (21, 3)))})  # fmt: skip
+    if stage == 3:
+        data.update({"contacts": np.zeros((0, T, 22), np.float32), "track_mask": np.zeros((0, T), bool),
+                     "floor_planes": np.zeros((0, 3), np.float32), "floor_ground": np.zeros(0, bool),
+                     "floor_index": np.zeros(0, np.int64), "latent_motion": np.zeros((0, 0, 0), np.float32),
+                     "horizon": np.zeros(0, np.int64)})  # fmt: skip
+        attrs.update({"mode": record["fit"]["stage3"]["mode"], "motion_prior": motion_desc, "fallback": False, "fallback_reason": "",
+                      "fallbacks": 0, "data_error_px2": float("nan"), "stage2_data_error_px2": float("nan"), "max_defect_m": 0.0,
+                      "loss": float("nan"), "stage2_loss": float("nan"), "schedule_log": []})  # fmt: skip
+    log.warning("%s: %s", out, why)
+    return write_stage(out, stage, {k: (v.detach().numpy() if torch.is_tensor(v) else v) for k, v in data.items()}, attrs, record, inputs)
 
 
 def stage_ground(cameras: str | Path, given: Ground | None, cfg: Mapping[str, Any]) -> StageGround:

@@ -89,11 +89,14 @@ def load_chunk(
     min_track_frames: int = 20,
     max_tracks: int = 12,
     dtype: torch.dtype = torch.float32,
+    allow_empty: bool = False,
 ) -> Chunk:
     """Slice the per-sequence tracks and keypoints to the chunk of ``cameras_h5``.
 
     Tracks need more than ``min_track_frames`` detected frames inside the chunk (the official
-    ``MIN_TRACK_LEN`` rule); at most ``max_tracks`` are kept, longest first.
+    ``MIN_TRACK_LEN`` rule); at most ``max_tracks`` are kept, longest first. A chunk where none
+    does is an error, or with ``allow_empty`` (a window of a long video, docs/long_videos.md) a
+    chunk of B = 0 tracks: its cameras alone.
     """
     frames = artifacts.read(frames_h5, "frames")
     tracks = artifacts.read(tracks_h5, "tracks")
@@ -119,7 +122,7 @@ def load_chunk(
             dropped[tid] = f"more than {max_tracks} tracks; kept the longest"
         else:
             keep.append(b)
-    if not keep:
+    if not keep and not allow_empty:
         raise InputError(
             f"{tracks_h5}: no track has more than {min_track_frames} detected frames in chunk "
             f"{int(fi[0])}-{int(fi[-1]) + 1} ({len(dropped)} tracks dropped)"

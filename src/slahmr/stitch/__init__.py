@@ -10,7 +10,13 @@ own SfM scale α). :func:`stitch_windows` joins their last-stage results:
    thousands of points spread in 3D) or the cameras (``align="cameras"``, the default: the
    rotation from the shared frames' camera orientations, scale and translation from their
    centres; the scale from the joints when the camera barely moves). Both fits are measured and
-   recorded; window 0's world (its first camera, metric) is the sequence's.
+   recorded. The **anchor**'s world (its first camera, metric) is the sequence's: the first
+   window with people. A window **without people** (its fit found no track long enough and wrote
+   its cameras alone at α = 1, in its SfM units; flag ``no_people``) has no scale of its own:
+   the cameras cue gives it the whole scale of its neighbour through the shared frames (the
+   joints cue has no shared joints with it and takes the cameras too). Windows before the anchor
+   are mapped through the inverted similarities. The ground the cameras step may find gives no
+   scale without people (α from the ground needs stance feet), so it is not used for this.
 2. **Map**: positions (pelvis, camera centres) go through the similarity, rotations (root
    orientation, cameras) are turned by ``R``; bodies keep their size (joints turn about the
    pelvis), their shape is that of the first window that fitted the track.
@@ -18,7 +24,7 @@ own SfM scale α). :func:`stitch_windows` joins their last-stage results:
    (weights rising linearly from a window's inner edge: a linear cross-fade for two windows),
    rotations by slerp (:func:`slahmr.geometry.slerp_rotmats`).
 
-The floor is the first window's; each window's floor, mapped, is compared with it
+The floor is the anchor's; each window's floor, mapped, is compared with it
 (``floor_offset_m``, ``floor_angle_deg``). Pure numpy (the floor vectors through
 :mod:`slahmr.optim.floor`); the step (:mod:`slahmr.stitch.step`) reads and writes the artifacts.
 """
@@ -26,7 +32,7 @@ The floor is the first window's; each window's floor, mapped, is compared with i
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -63,6 +69,11 @@ class Window:
     floor: np.ndarray | None = None
     flags: tuple[str, ...] = ()
 
+    @property
+    def people(self) -> int:
+        """Tracks fitted (0: a window without people, its cameras alone at alpha 1, SfM units)."""
+        return len(self.track_ids)
+
     @classmethod
     def from_arrays(cls, name: str, d: Mapping, flags: Sequence[str] = ()) -> Window:
         f64 = lambda k: np.asarray(d[k], np.float64)
@@ -89,6 +100,9 @@ class Similarity:
     def then(self, outer: Similarity) -> Similarity:
         """``outer ∘ self`` (first self, then outer)."""
         return Similarity(outer.s * self.s, outer.R @ self.R, outer.s * outer.R @ self.t + outer.t)
+
+    def inverse(self) -> Similarity:
+        return Similarity(1.0 / self.s, self.R.T, -(self.R.T @ self.t) / self.s)
 
     def points(self, x: np.ndarray) -> np.ndarray:
         """(..., 3) points mapped."""
@@ -155,15 +169,30 @@ class Alignment:
     camera_rms_m: float  # shared camera centres after it
 
 
-def align_windows(windows: Sequence[Window], align: str = "cameras") -> list[Alignment]:
-    """The similarity of every window into window 0's world (module docstring, step 1).
+def anchor_window(windows: Sequence[Window]) -> int:
+    """The window whose world is the sequence's: the first with people (a window without people
+    has no metric scale of its own; module docstring).
+
+    Raises:
+        ValueError: no window has people.
+    """
+    for k, w in enumerate(windows):
+        if w.people:
+            return k
+    raise ValueError(f"no window has people ({', '.join(w.name for w in windows)}: no track long enough): the cameras alone give no "
+                     "metric scale; nothing to stitch")
+
+
+def align_windows(windows: Sequence[Window], align: str = "cameras", anchor: int = 0) -> list[Alignment]:
+    """The similarity of every window into the world of window ``anchor`` (module docstring,
+    step 1): window k is fitted against window k-1, the maps composed outwards from the anchor.
 
     Raises:
         ValueError: a window shares no frame with its predecessor.
     """
     if align not in ALIGN:
         raise ValueError(f"align must be one of {ALIGN}, found {align!r}")
-    out = [Alignment(Similarity.identity(), 1.0, 1.0, 0.0, 0.0)]
+    out = [Alignment(Similarity.identity(), 1.0, 1.0, 0.0, 0.0)]  # relative maps first: window k into k-1's world
     for k in range(1, len(windows)):
         prev, cur = windows[k - 1], windows[k]
         ip, ic = shared_frames(prev, cur)
@@ -175,15 +204,19 @@ def align_windows(windows: Sequence[Window], align: str = "cameras") -> list[Ali
         joints = _fit(jc, jp)
         by = {"joints": joints, "cameras": _fit_cameras(prev, cur, ip, ic, joints.s if joints else None)}
         rel = by[align] or by["cameras"]  # the cameras always determine one (no shared detected joints: the cameras)
-        to_seq = out[k - 1].transform
         out.append(Alignment(
-            rel.then(to_seq),
+            rel,
             by["joints"].s if by["joints"] else float("nan"),
             by["cameras"].s if by["cameras"] else float("nan"),
             _rms(rel.points(jc), jp),
             _rms(rel.points(cc), cp),
         ))  # fmt: skip
-    return out
+    to_seq = {anchor: Similarity.identity()}
+    for k in range(anchor + 1, len(windows)):
+        to_seq[k] = out[k].transform.then(to_seq[k - 1])
+    for k in range(anchor - 1, -1, -1):  # windows before the anchor: window k+1's map into k's, inverted
+        to_seq[k] = out[k + 1].transform.inverse().then(to_seq[k + 1])
+    return [replace(a, transform=to_seq[k]) for k, a in enumerate(out)]
 
 
 def map_window(w: Window, T: Similarity) -> dict[str, np.ndarray]:
@@ -263,7 +296,8 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
     ``n_frames`` frames (module docstring). Returns the ``stitch`` artifact's datasets plus
     ``"floor_offset_spread_m"``, ``"scale_spread"`` and ``"alpha_spread"`` (its attributes)."""
     K = len(windows)
-    al = align_windows(windows, align)
+    anchor = anchor_window(windows)
+    al = align_windows(windows, align, anchor)
     mapped = [map_window(w, a.transform) for w, a in zip(windows, al)]
     ids: list[str] = []
     for w in windows:
@@ -325,7 +359,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
     cam_t = -np.einsum("nij,nj->ni", cam_R, c)
     intrins = (Wc * intr).sum(0)
 
-    floor0 = mapped[0]["floor"]
+    floor0 = mapped[anchor]["floor"]
     off, ang = np.full(K, np.nan), np.full(K, np.nan)
     if floor0 is not None:
         n0, d0 = _plane(floor0)
@@ -335,7 +369,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
                 off[k] = d - d0
                 ang[k] = np.degrees(np.arccos(np.clip(n @ n0, -1.0, 1.0)))
     scales = np.array([a.transform.s for a in al])
-    alphas = np.array([w.alpha for w in windows])
+    alphas = np.array([w.alpha if w.people else np.nan for w in windows])  # a window without people has no alpha
     out = {
         "track_ids": np.array(ids, dtype=object),
         "frame_index": np.arange(N, dtype=np.int64),
@@ -346,7 +380,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "pose_body": np.where(mask[..., None, None], pose, 0.0),
         "shape": shape,
         "stature": stature,
-        "alpha": np.float64(windows[0].alpha),
+        "alpha": np.float64(windows[anchor].alpha),
         "joints": joints,
         "cam_R": cam_R,
         "cam_t": cam_t,
@@ -354,6 +388,8 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "window_start": np.array([int(w.frame_index[0]) for w in windows], np.int64),
         "window_end": np.array([int(w.frame_index[-1]) + 1 for w in windows], np.int64),
         "window_alpha": alphas,
+        "window_people": np.array([w.people for w in windows], np.int64),
+        "window_scale_from": np.array(["people" if w.people else "neighbour" for w in windows], dtype=object),
         "window_scale": scales,
         "window_rotation": np.stack([a.transform.R for a in al]),
         "window_translation": np.stack([a.transform.t for a in al]),
@@ -364,7 +400,8 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "floor_offset_m": off,
         "floor_angle_deg": ang,
         "scale_spread": float(scales.max() / scales.min() - 1.0),
-        "alpha_spread": float(alphas.max() / alphas.min() - 1.0),
+        "alpha_spread": float(np.nanmax(alphas) / np.nanmin(alphas) - 1.0),
+        "anchor": windows[anchor].name,
         "floor_offset_spread_m": float(np.nanmax(np.abs(off))) if np.isfinite(off).any() else float("nan"),
     }
     if floor0 is not None:

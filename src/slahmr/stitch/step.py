@@ -14,7 +14,7 @@ from . import ALIGN, Window, stitch_windows
 
 log = logging.getLogger(__name__)
 
-_SUMMARY = ("scale_spread", "alpha_spread", "floor_offset_spread_m")
+_SUMMARY = ("scale_spread", "alpha_spread", "floor_offset_spread_m", "anchor")
 
 
 def stitch_files(windows: Sequence[tuple[str, str | Path]], frames: str | Path, out: str | Path, *, stage: str = "stage3",

@@ -218,9 +218,10 @@ def test_longvideo_workflow_dry_run_shows_windows_and_stitch(tmp_path):
     assert "--window 0-300=" in out or "stitch" in out
     fits = [line for line in out.splitlines() if "slahmr fit " in line]
     assert len(fits) == 9 and all("--allow-empty" in line for line in fits)  # a window without people: its cameras alone
-    counts = dict(line.split() for line in out.splitlines() if line.strip() and line.split()[0] in ("cameras", "stage3", "stitch", "tracks")
-                  and len(line.split()) == 2)  # fmt: skip
-    assert counts == {"tracks": "1", "cameras": "3", "stage3": "3", "stitch": "1"}
+    counts = dict(line.split() for line in out.splitlines() if line.strip() and len(line.split()) == 2
+                  and line.split()[0] in ("cameras", "stage3", "stitch", "tracks", "stitch_evaluate", "report"))  # fmt: skip
+    assert counts == {"tracks": "1", "cameras": "3", "stage3": "3", "stitch": "1", "stitch_evaluate": "1", "report": "1"}
+    assert "slahmr stitch-evaluate " in out and "walk700/stitch_evaluate.h5" in out
 
 
 def _write_stage(path: Path, w: Window, stage: str = "stage2", backend: str = "anny") -> Path:
@@ -415,3 +416,45 @@ def test_longvideo_fit_writes_a_window_without_people(tmp_path):
                            outputs=("npz", "bvh", "camera"), body=body)  # fmt: skip
     assert sorted(p.name for p in written) == ["camera.glb", "world.json", "world_results_init.npz", "world_results_stage1.npz",
                                                 "world_results_stage2.npz", "world_results_stage3.npz"]  # fmt: skip
+
+
+# ---- the stitched evaluation in the report -----------------------------------------------------
+
+
+def test_longvideo_report_lists_the_stitched_sequences(tmp_path):
+    """``slahmr report`` on the windows' evaluations and a stitched one (chunk ``stitched``): the
+    phase means are over the windows only, the stitched sequence has its own section in
+    metrics.md and metrics_stitched.csv; the plan feeds the report the stitched evaluation."""
+    import dataclasses
+
+    import pandas as pd
+
+    from slahmr.evaluation.report import write_report
+    from slahmr.evaluation.tables import STITCHED
+    from test_evaluation_outputs import synthetic_evaluation
+
+    ev, _ = synthetic_evaluation()
+    windows = [dataclasses.replace(ev, chunk=c, rows=[{**r, "chunk": c} for r in ev.rows]) for c in ("0-300", "250-550")]
+    far = [{**r, "chunk": STITCHED, "w_mpjpe_mm": 1234.5} for r in ev.rows if r["phase"] == "stage 3 (full system)"]
+    stitched = dataclasses.replace(ev, chunk=STITCHED, rows=far, phases=[far[0]["phase"]])
+    written = write_report([*windows, stitched], tmp_path, plots=False)
+    d = tmp_path / "synthetic"
+    assert d / "metrics_stitched.csv" in written["synthetic"]
+    md = (d / "metrics.md").read_text()
+    assert "## Stitched long sequences" in md
+    row = next(line for line in md.splitlines() if line.startswith("| walk | stage 3"))
+    assert "1234.5" in row
+    means = pd.read_csv(d / "metrics.csv")
+    s3 = means[means["phase"] == "stage 3 (full system)"].iloc[0]
+    assert s3["n_chunks"] == 2 and s3["w_mpjpe_mm"] == pytest.approx(ev.rows[-1]["w_mpjpe_mm"])  # the windows only
+    st = pd.read_csv(d / "metrics_stitched.csv")
+    assert st["chunk"].tolist() == [STITCHED] and st["w_mpjpe_mm"].tolist() == [1234.5]
+    assert STITCHED not in pd.read_csv(d / "metrics_chunks.csv")["chunk"].tolist()
+    # without stitched sequences: no section, no file
+    write_report(windows, tmp_path / "plain", plots=False)
+    assert "Stitched" not in (tmp_path / "plain" / "synthetic" / "metrics.md").read_text()
+    assert not (tmp_path / "plain" / "synthetic" / "metrics_stitched.csv").exists()
+    plan = _plan(tmp_path)
+    inputs = plan.report_inputs("long")
+    assert inputs[-1] == str(tmp_path / "work" / "long" / "walk700" / "stitch_evaluate.h5")
+    assert [p for p in inputs if "stitch" in p] == [inputs[-1]]  # the short sequence is not stitched

@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("slahmr.evaluation.run", "metrics of every phase of one chunk against its ground truth -> evaluate.h5"),
     "export": ("slahmr.evaluation.export_cli", "world_results.npz per phase, BVH and the overlay video of one chunk"),
     "report": ("slahmr.evaluation.report", "tables and plots of a dataset from its evaluate.h5 files -> results/<dataset>/"),
+    "stitch-evaluate": ("slahmr.stitch.evaluate", "metrics of a stitched long sequence over all its frames -> stitch_evaluate.h5"),
     "tracking": ("slahmr.frontend.cli", "identity switches, MOTA, IDF1 of the front end's tracks against ground truth -> results/<dataset>/tracking.md"),
     "summary": ("slahmr.summary", "per-sequence summary of a dataset's tracks and keypoints"),
     "mocap": ("slahmr.mocap.cli", "motion capture: import BVH/AMASS -> clip store, plot a frame, export BVH"),

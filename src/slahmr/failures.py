@@ -74,7 +74,8 @@ def collect(plan: Plan, dataset: str) -> list[Failure]:
             if failed is not None:
                 out.append(failed)
         if plan.is_windowed(dataset, seq) and not any(f.sequence == seq for f in out):  # the windows joined (long videos)
-            failed = _first_failure(logs / seq, {"stitch": plan.stitch_target(dataset, seq)}, seq, "")
+            steps = {"stitch": plan.stitch_target(dataset, seq), "stitch_evaluate": plan.stitch_evaluation(dataset, seq)}
+            failed = _first_failure(logs / seq, steps, seq, "")
             if failed is not None:
                 out.append(failed)
     return out
@@ -142,7 +143,7 @@ def record_run(plan: Plan, failed: bool) -> dict[str, list[Failure]]:
 
 def partial_report(plan: Plan, dataset: str) -> Path | None:
     """The report of ``dataset`` from its evaluated chunks, when some are missing (None: nothing to do)."""
-    wanted = plan.evaluated_chunks(dataset)
+    wanted = plan.report_inputs(dataset)
     done = [p for p in wanted if Path(p).is_file()]
     if not done or len(done) == len(wanted):
         return None

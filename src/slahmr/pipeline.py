@@ -171,6 +171,20 @@ class Plan:
         (beside it ``bvh/`` and ``camera.glb``; the stitch rule writes them with stitch.h5)."""
         return str(self.results_dir / dataset / seq / "stitched" / f"world_results_stage{FIT_STAGES[-1]}.npz")
 
+    def stitch_evaluation(self, dataset: str, seq: str) -> str:
+        """``{work}/{dataset}/{seq}/stitch_evaluate.h5``: the stitched sequence's metrics over all its frames."""
+        return str(self.work_dir / dataset / seq / "stitch_evaluate.h5")
+
+    def stitched_evaluations(self, dataset: str) -> list[str]:
+        """stitch_evaluate.h5 of every windowed sequence with tracks and ground truth (the report's stitched table)."""
+        return [self.stitch_evaluation(dataset, s.name) for s in self.sequences(dataset)
+                if self.is_windowed(dataset, s.name) and self.tracks_origin(dataset, s.name) is not None
+                and self.has_ground_truth(dataset, s.name)]  # fmt: skip
+
+    def report_inputs(self, dataset: str) -> list[str]:
+        """The report's evaluations: every evaluated chunk, then every stitched sequence."""
+        return self.evaluated_chunks(dataset) + self.stitched_evaluations(dataset)
+
     def stitch_windows(self, dataset: str, seq: str) -> dict[str, str]:
         """The stitch rule's inputs: window chunk -> its last stage's artifact (in frame order)."""
         last = f"stage{FIT_STAGES[-1]}"

@@ -226,6 +226,11 @@ def stitch_inputs(wildcards):
     return list(PLAN.stitch_windows(wildcards.dataset, wildcards.seq).values())
 
 
+def stitch_ground_truth(wildcards):
+    """The ground-truth files of a stitched sequence (inputs of its evaluation)."""
+    return PLAN.ground_truth_files(wildcards.dataset, wildcards.seq)
+
+
 def stitch_window_args(wildcards):
     """``--window <chunk>=<path> ...`` of the windows, shell-quoted."""
     wins = PLAN.stitch_windows(wildcards.dataset, wildcards.seq)
@@ -233,7 +238,7 @@ def stitch_window_args(wildcards):
 
 
 def report_inputs(wildcards):
-    return PLAN.evaluated_chunks(wildcards.dataset)
+    return PLAN.report_inputs(wildcards.dataset)
 
 
 def tracking_inputs(wildcards):

@@ -26,3 +26,32 @@ rule stitch:
     shell:
         "slahmr stitch --frames {input.frames:q} {params.windows} --stage {params.stage} --align {params.align} "
         '--out {output.main:q} --export-dir "$(dirname {output.export:q})" --body {params.body:q} 2> {log:q}'
+
+
+rule stitch_evaluate:
+    """A stitched long sequence's metrics over all its frames against its ground truth -> stitch_evaluate.h5 (a table
+    of its own in the report)."""
+    input:
+        stitch=f"{WORK}/{{dataset}}/{{seq}}/stitch.h5",
+        frames=f"{WORK}/{{dataset}}/{{seq}}/frames.h5",
+        keypoints=f"{WORK}/{{dataset}}/{{seq}}/keypoints.h5",
+        gt=stitch_ground_truth,
+    output:
+        f"{WORK}/{{dataset}}/{{seq}}/stitch_evaluate.h5",
+    params:
+        spec=dataset_spec,
+        step=evaluate_params,
+        body=body_section,
+    log:
+        f"{LOGS}/{{dataset}}/{{seq}}/stitch_evaluate.log",
+    benchmark:
+        f"{BENCH}/{{dataset}}/{{seq}}/stitch_evaluate.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    conda:
+        ENV
+    shell:
+        "slahmr stitch-evaluate {input.stitch:q} {input.frames:q} {input.keypoints:q} {output:q} --dataset-spec {params.spec:q} "
+        "--seq {wildcards.seq:q} --params {params.step:q} --body {params.body:q} 2> {log:q}"

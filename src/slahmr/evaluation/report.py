@@ -5,6 +5,8 @@ Layout under ``out_dir`` (the results folder)::
     {dataset}/metrics_chunks.csv       one row per (sequence, chunk, phase)
     {dataset}/metrics.csv              per phase, unweighted mean over chunks + counts
     {dataset}/metrics.md               the same as the paper's Table 1, with caption and paper numbers
+                                       (and a section of the stitched long sequences, if any)
+    {dataset}/metrics_stitched.csv     one row per (stitched long sequence, phase), over all its frames
     {dataset}/plots/metrics.png        per-phase metric bars
     {dataset}/plots/alpha_error.png    histogram of |α/α_true − 1| over chunks
     {dataset}/plots/trajectories/{seq}.png   top-down trajectories per sequence
@@ -20,7 +22,7 @@ from pathlib import Path
 from ..failures import markdown_note
 from .evaluate import ChunkEvaluation
 from .plots import plot_alpha_histogram, plot_metric_bars, plot_trajectories
-from .tables import aggregate, write_tables
+from .tables import STITCHED, aggregate, write_tables
 
 log = logging.getLogger(__name__)
 
@@ -33,12 +35,14 @@ def write_report(
     phases: Sequence[str] | None = None,
     plots: bool = True,
 ) -> dict[str, list[Path]]:
-    """Write the tables (and plots) of every dataset found in ``evaluations``.
+    """Write the tables (and plots) of every dataset found in ``evaluations`` (chunk evaluations,
+    and the evaluations of stitched long sequences: chunk ``stitched``, a table of their own).
 
     Returns dataset -> written paths.
     """
+    written = write_tables([r for ev in evaluations for r in ev.rows], out_dir, paper=paper, phases=phases)
+    evaluations = [ev for ev in evaluations if ev.chunk != STITCHED]  # the plots: chunks
     rows = [r for ev in evaluations for r in ev.rows]
-    written = write_tables(rows, out_dir, paper=paper, phases=phases)
     for ds in written:  # the sequences of a failed run that are not in the tables (slahmr.failures)
         if note := markdown_note(Path(out_dir) / ds):
             with open(Path(out_dir) / ds / "metrics.md", "a") as f:

@@ -183,9 +183,14 @@ def add_arguments(ap) -> None:
     ap.add_argument("out", help="output evaluate.h5")
     ap.add_argument("--stage2", help="stage2.h5 (if the chunk ran stage 2)")
     ap.add_argument("--stage3", help="stage3.h5 (if the chunk ran stage 3)")
+    ap.add_argument("--chunk", required=True, help="chunk name: all | <start>-<end> | shot-<k>")
+    add_ground_truth_arguments(ap)
+
+
+def add_ground_truth_arguments(ap) -> None:
+    """What an evaluation needs beside its artifacts (``slahmr evaluate``, ``slahmr stitch-evaluate``)."""
     ap.add_argument("--dataset-spec", required=True, help=f"the dataset's configuration entry (name, kind, root...): {JSON_OPTION}")
     ap.add_argument("--seq", required=True, help="sequence name (its ground truth is looked up in the dataset)")
-    ap.add_argument("--chunk", required=True, help="chunk name: all | <start>-<end> | shot-<k>")
     ap.add_argument("--params", help=f"steps.evaluate parameters: {JSON_OPTION}")
     ap.add_argument("--body", help=f"the configuration's body section: {JSON_OPTION}")
 

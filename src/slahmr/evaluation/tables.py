@@ -5,6 +5,10 @@ by :func:`slahmr.evaluation.evaluate.evaluate_chunk`. The dataset table averages
 **unweighted over chunks**, like the official evaluator (a 101-frame chunk weighs as much as a
 200-frame one), skipping chunks where the metric is NaN (a failed phase, or no ground-truth
 cameras); it also says how many chunks each mean covers and sums the counts.
+
+The rows of a **stitched** long sequence (chunk :data:`STITCHED`: its windows joined, evaluated
+over all its frames; docs/long_videos.md) are not chunks: they are left out of those means and
+listed per sequence in ``metrics_stitched.csv`` and a section of ``metrics.md``.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from .phases import PAPER_PHASES
 COLUMNS: dict[str, tuple[str, str]] = {
     "dataset": ("", "dataset name"),
     "seq": ("", "sequence"),
-    "chunk": ("", "chunk ('all', 'start-end', 'shot-k')"),
+    "chunk": ("", "chunk ('all', 'start-end', 'shot-k'; 'stitched': a long sequence's windows joined)"),
     "phase": ("", "phase (table row)"),
     "protocol": ("", "joint protocol (smpl22-eval14 | h36m14)"),
     "w_mpjpe_mm": ("mm", "W-MPJPE: similarity fitted on the first two evaluated frames, applied to all"),
@@ -59,6 +63,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
 METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm", "pa_mpjpe_mm", "accel_ms2", "ate_m", "ate_pct", "rre_deg", "are_deg", "alpha_err_pct",
            "wa_scale", "height_err_cm", "height_abs_err_cm")
 COUNTS = ("n_frames", "n_triplets", "pred_missing", "gt_frames", "gt_no_box", "gt_unmatched", "matched", "pred_frames", "pred_unmatched")
+
+STITCHED = "stitched"  # the chunk name of a stitched long sequence's evaluation (slahmr.stitch.evaluate)
 
 # The paper's EgoBody numbers (SLAHMR, CVPR 2023, Table 1), mm; only the rows given to us.
 PAPER_EGOBODY_TABLE1: dict[str, dict[str, float]] = {
@@ -213,13 +219,39 @@ def paper_comparison(table: pd.DataFrame, paper: Mapping[str, Mapping[str, float
     return lines
 
 
+def split_stitched(rows: Iterable[Mapping[str, Any]]) -> tuple[list[Mapping[str, Any]], list[Mapping[str, Any]]]:
+    """(chunk rows, stitched-sequence rows) of ``rows``."""
+    rows = list(rows)
+    return [r for r in rows if r.get("chunk") != STITCHED], [r for r in rows if r.get("chunk") == STITCHED]
+
+
+def stitched_markdown(rows: Iterable[Mapping[str, Any]], dataset: str) -> str:
+    """The section of ``metrics.md`` listing the stitched long sequences of ``dataset``: one row
+    per (sequence, phase), the metrics over all the sequence's frames ("" when there are none)."""
+    df = rows_frame(r for r in rows if r.get("dataset") == dataset and r.get("chunk") == STITCHED)
+    if df.empty:
+        return ""
+    lines = ["", "## Stitched long sequences", "",
+             "Each long sequence's windows joined into one world, scale and floor (docs/long_videos.md) and evaluated over all its "
+             "frames with the metrics above (W-MPJPE's similarity on its first two evaluated frames, WA-MPJPE's over the whole "
+             "sequence). Not in the means above, whose chunks are the windows.", ""]  # fmt: skip
+    heads = ["Sequence", "Phase", *_MD_COLUMNS.values(), "frames", "unmatched GT frames"]
+    lines += ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for _, r in df.iterrows():
+        cells = [str(r["seq"]), str(r["phase"])] + [_fmt(pd.to_numeric(r[c], errors="coerce"), _DIGITS.get(c, 1)) for c in _MD_COLUMNS]
+        cells += [str(int(pd.to_numeric(r["n_frames"], errors="coerce") or 0)), f"{int(r['gt_unmatched'])}/{int(r['gt_frames'])}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_tables(
     rows: Iterable[Mapping[str, Any]],
     out_dir: str | os.PathLike,
     paper: Mapping[str, Mapping[str, Mapping[str, float]]] | None = None,
     phases: Sequence[str] | None = None,
 ) -> dict[str, list[Path]]:
-    """Write ``{out_dir}/{dataset}/metrics_chunks.csv``, ``metrics.csv`` and ``metrics.md``.
+    """Write ``{out_dir}/{dataset}/metrics_chunks.csv``, ``metrics.csv`` and ``metrics.md``, and
+    ``metrics_stitched.csv`` where ``rows`` hold stitched long sequences (:func:`split_stitched`).
 
     Args:
         rows: per-chunk rows of any number of datasets.
@@ -230,17 +262,21 @@ def write_tables(
     Returns:
         dataset -> written paths.
     """
-    df = rows_frame(rows)
+    rows, stitched = split_stitched(rows)
+    df, sdf = rows_frame(rows), rows_frame(stitched)
     table = aggregate(df.to_dict("records"), phases)
     written: dict[str, list[Path]] = {}
-    for ds in dict.fromkeys(df["dataset"]):
+    for ds in dict.fromkeys([*df["dataset"], *sdf["dataset"]]):
         d = Path(out_dir) / str(ds)
         d.mkdir(parents=True, exist_ok=True)
         paths = [d / "metrics_chunks.csv", d / "metrics.csv", d / "metrics.md"]
         ref = PAPER_EGOBODY_TABLE1 if paper is None else paper.get(ds)
         _atomic_text(paths[0], df[df["dataset"] == ds].to_csv(index=False))
         _atomic_text(paths[1], table[table["dataset"] == ds].to_csv(index=False))
-        _atomic_text(paths[2], markdown_table(table, ds, ref))
+        _atomic_text(paths[2], markdown_table(table, ds, ref) + stitched_markdown(stitched, ds))
+        if (sdf["dataset"] == ds).any():
+            paths.append(d / "metrics_stitched.csv")
+            _atomic_text(paths[-1], sdf[sdf["dataset"] == ds].to_csv(index=False))
         written[str(ds)] = paths
     return written
 

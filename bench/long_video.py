@@ -10,10 +10,11 @@ does not depend on the windows). ``--fast`` sets ``steps.fit.stage3.mode: fast``
 
 Prints one row per length: chunks, wall time of the run, the summed job seconds and per 100
 frames (Snakemake's benchmark files: ``s``; ``cpu_time`` likewise), the largest ``max_rss`` of any
-pipeline job (and of which step; the generator is left out), and for windowed runs the stitch's figures (per-window α, scale spread, alignment RMS,
-floor offsets) and the W-MPJPE of the stitched sequence against the ground truth beside the
-per-window evaluations (:func:`slahmr.stitch.evaluate.evaluate_stitched`). Writes
-``results.json`` under ``--work``.
+pipeline job (and of which step; the generator is left out), and for windowed runs the stitch's
+figures (per-window α, scale spread, alignment RMS, floor offsets, which windows had people and
+where their scale came from: ``window_people``, ``window_scale_from``, ``anchor``) and the
+W-MPJPE of the stitched sequence against the ground truth beside the per-window evaluations
+(:func:`slahmr.stitch.evaluate.evaluate_stitched`). Writes ``results.json`` under ``--work``.
 """
 
 from __future__ import annotations
@@ -143,7 +144,8 @@ def stitch_summary(plan: Plan, seq: str) -> dict:
         r.update({k: [round(float(v), 4) for v in a[k]] for k in (
             "window_alpha", "window_scale", "window_scale_joints", "window_scale_cameras", "align_rms_m", "camera_rms_m",
             "floor_offset_m", "floor_angle_deg")})  # fmt: skip
-        r.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m")})
+        r.update({k: a.attrs[k] for k in ("scale_spread", "alpha_spread", "floor_offset_spread_m", "anchor")})
+        r.update(window_people=[int(v) for v in a["window_people"]], window_scale_from=[str(v) for v in a["window_scale_from"]])
         ev = evaluate_stitched(path, frames, kps, dataset_spec=plan.adapter("long").spec, seq=seq)
         r["metrics"] = scalars(ev.rows[-1])
         out[align] = r

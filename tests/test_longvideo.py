@@ -409,6 +409,16 @@ def test_longvideo_fit_writes_a_window_without_people(tmp_path):
     assert centres.shape == (20, 3) and np.isfinite(centres).all()
     np.testing.assert_allclose(centres[10:], camera_centers(s2["cam_R"][5:].astype(np.float64), s2["cam_t"][5:].astype(np.float64)), atol=1e-4)
     assert a["track_mask"][:, :10].all() and not a["track_mask"][:, 10:].any()
+    # its evaluation: no person matched, no alpha error (alpha 1 solved nothing)
+    from slahmr.evaluation import GroundTruth, PhasePrediction, evaluate_chunk
+
+    T, R = s3.dims["T"], s3["cam_R"].astype(np.float64)
+    gt = GroundTruth(np.zeros((1, T, 14, 3)), np.zeros((1, T), bool), np.zeros((1, T, 17, 3)), R, 2.0 * s3["cam_t"])  # metric: 2x SfM
+    pred = PhasePrediction(np.zeros((0, T, 14, 3)), np.zeros((0, T), bool), R, s3["cam_t"], 1.0, tuple(s3.attrs["flags"]))
+    row = evaluate_chunk({"stage 3": pred}, gt, np.zeros((0, T, 17, 3)), dataset="d", seq="s", chunk="5-20", fps=30.0).rows[0]
+    assert np.isnan(row["w_mpjpe_mm"]) and np.isnan(row["alpha_err_pct"]) and row["matched"] == 0
+    assert row["alpha_true"] == pytest.approx(2.0, rel=1e-4) and row["ate_m"] < 1e-4  # the cameras are evaluated
+    assert row["fallbacks"].startswith("no_people:")
     # the window's own exports: no person, its cameras and world
     from slahmr.evaluation.export_cli import export_chunk
 

@@ -276,8 +276,9 @@ def _height_columns(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray) 
 
 
 def _metric_columns(ph: PhasePrediction, jm, cm, missing: int, heights: Mapping[str, float]) -> dict[str, Any]:
-    """The metric columns of a row (NaN / 0 where the joint or camera metrics are missing);
-    ``heights``: :func:`_height_columns`."""
+    """The metric columns of a row (NaN / 0 where the joint or camera metrics are missing; the α
+    error NaN for a prediction without people, whose α = 1 solved nothing: a window of a long video
+    with nobody in view); ``heights``: :func:`_height_columns`."""
     nan = float("nan")
     return {
         "w_mpjpe_mm": 1000.0 * jm.w_mpjpe if jm else nan,
@@ -291,7 +292,7 @@ def _metric_columns(ph: PhasePrediction, jm, cm, missing: int, heights: Mapping[
         "are_deg": cm.are_deg if cm else nan,
         "alpha": float(ph.alpha) if ph.cam_R is not None else nan,
         "alpha_true": cm.alpha_true if cm else nan,
-        "alpha_err_pct": 100.0 * cm.alpha_rel_err if cm else nan,
+        "alpha_err_pct": 100.0 * cm.alpha_rel_err if cm and ph.joints is not None and len(ph.joints) else nan,  # no people: no α
         "wa_scale": float(jm.wa_transform[0]) if jm and jm.wa_transform is not None else nan,
         **heights,
         "n_frames": jm.n_frames if jm else 0,

@@ -468,3 +468,17 @@ def test_longvideo_report_lists_the_stitched_sequences(tmp_path):
     inputs = plan.report_inputs("long")
     assert inputs[-1] == str(tmp_path / "work" / "long" / "walk700" / "stitch_evaluate.h5")
     assert [p for p in inputs if "stitch" in p] == [inputs[-1]]  # the short sequence is not stitched
+
+
+def test_longvideo_window_without_people_and_a_still_camera_is_flagged():
+    """No people and a camera that does not move over the shared frames: nothing fixes the
+    window's scale; it keeps its neighbour's (1 relative), flagged, the rotation still recovered."""
+    truth = _truth()
+    truth["centres"] = np.zeros_like(truth["centres"]) + [0.3, -1.5, 0.0]
+    S1 = _sim(1.0, [0.1, -0.7, 0.2], [1.0, -0.3, 2.0])
+    wins = [_window(truth, "0-100", 0, 100, _sim(1.0, [0, 0, 0], [0, 0, 0]), 1.0), _window(truth, "60-160", 60, 160, S1, 1.0, drop=(0, 1))]
+    d = stitch_windows(wins, 160, "cameras")
+    assert d["window_scale_from"].tolist() == ["people", "none"] and d["window_scale"][1] == pytest.approx(1.0)
+    assert len(d["stitch_flags"]) == 1 and d["stitch_flags"][0].startswith("60-160: scale unknown")
+    np.testing.assert_allclose(d["window_rotation"][1], S1.R, atol=1e-9)
+    np.testing.assert_allclose(d["cam_R"], truth["cam_R"], atol=1e-6)

@@ -50,8 +50,9 @@ STITCH = Schema(
         Field("window_end", "int64", ("K",), "end of each window (exclusive)"),
         Field("window_alpha", "float64", ("K",), "each window's fitted camera scale alpha (in its own SfM units; NaN: a window without people)", allow_nan=True),
         Field("window_people", "int64", ("K",), "tracks each window fitted (0: no track long enough; the window is carried by its cameras alone)"),
-        Field("window_scale_from", "str", ("K",), "where each window's metric scale comes from: people (its own alpha, then aligned) or "
-              "neighbour (no people: the whole scale from the similarity to its neighbour on the shared cameras)"),
+        Field("window_scale_from", "str", ("K",), "where each window's metric scale comes from: people (its own alpha, then aligned), "
+              "neighbour (no people: the whole scale from the similarity to its neighbour on the shared cameras) or none (no people and "
+              "the shared cameras do not move: unknown, the neighbour's kept; flagged)"),
         Field("window_scale", "float64", ("K",), "scale s of the similarity x = s R x_k + t applied to window k (1 for the anchor)"),
         Field("window_rotation", "float64", ("K", 3, 3), "rotation R of that similarity"),
         Field("window_translation", "float64", ("K", 3), "translation t of that similarity", unit="m"),
@@ -71,6 +72,6 @@ STITCH = Schema(
         Attr("alpha_spread", "float", "max(window_alpha) / min(window_alpha) - 1 over the windows with people (SfM units differ per window: informative)"),
         Attr("floor_offset_spread_m", "float", "largest |floor_offset_m| (NaN without floors)", unit="m"),
         *(schema_attr(STAGE2, k) for k in ("body_backend", "fps", "width", "height")),  # the windows' (all alike)
-        Attr("flags", "json", "notable events: the windows' flags (prefixed by the window), e.g. '250-550: fallback_to_stage2', '500-800: no_people: ...'"),
+        Attr("flags", "json", "notable events: the windows' flags (prefixed by the window), e.g. '250-550: fallback_to_stage2', '500-800: no_people: ...', and the stitch's own ('700-1000: scale unknown: ...')"),
     ),
 )

@@ -141,17 +141,22 @@ def _fit(x: np.ndarray, y: np.ndarray) -> Similarity | None:
 MIN_CAMERA_SPREAD_M = 0.01  # RMS spread of the shared camera centres below which they fix no scale
 
 
-def _fit_cameras(prev: Window, cur: Window, ip: np.ndarray, ic: np.ndarray, joint_scale: float | None) -> Similarity:
+def _fit_cameras(prev: Window, cur: Window, ip: np.ndarray, ic: np.ndarray, joint_scale: float | None) -> tuple[Similarity, str]:
     """The similarity from the shared frames' cameras: the rotation from the camera orientations
     (the same camera seen from both worlds: ``R = R_prev(t)^T R_cur(t)``, chordal mean; determined
     even for a camera that stands still), scale and translation from the camera centres (the scale
-    from the joints', or 1, when the centres spread less than :data:`MIN_CAMERA_SPREAD_M`)."""
+    from the joints', or 1, when the centres spread less than :data:`MIN_CAMERA_SPREAD_M`, in
+    ``cur``'s units). Returns it and where its scale comes from: ``cameras``, ``joints`` or
+    ``none`` (1: nothing fixes it)."""
     R = project_so3(np.einsum("nji,njk->ik", prev.cam_R[ip], cur.cam_R[ic]))
     cp, cc = camera_centers(prev.cam_R[ip], prev.cam_t[ip]), camera_centers(cur.cam_R[ic], cur.cam_t[ic])
     dp, dc = cp - cp.mean(0), (cc - cc.mean(0)) @ R.T
     spread = float(np.sqrt((dc**2).sum(-1).mean()))
-    s = float((dp * dc).sum() / (dc**2).sum()) if spread >= MIN_CAMERA_SPREAD_M else (joint_scale or 1.0)
-    return Similarity(s, R, cp.mean(0) - s * R @ cc.mean(0))
+    if spread >= MIN_CAMERA_SPREAD_M:
+        s, source = float((dp * dc).sum() / (dc**2).sum()), "cameras"
+    else:
+        s, source = (joint_scale, "joints") if joint_scale else (1.0, "none")
+    return Similarity(s, R, cp.mean(0) - s * R @ cc.mean(0)), source
 
 
 def _rms(x: np.ndarray, y: np.ndarray) -> float:
@@ -167,6 +172,7 @@ class Alignment:
     scale_cameras: float
     align_rms_m: float  # shared joints after the applied transform
     camera_rms_m: float  # shared camera centres after it
+    scale_source: str = ""  # what fixed the scale against the previous window: cameras, joints or none ("" for the first)
 
 
 def anchor_window(windows: Sequence[Window]) -> int:
@@ -202,14 +208,16 @@ def align_windows(windows: Sequence[Window], align: str = "cameras", anchor: int
         cp = camera_centers(prev.cam_R[ip], prev.cam_t[ip])
         cc = camera_centers(cur.cam_R[ic], cur.cam_t[ic])
         joints = _fit(jc, jp)
-        by = {"joints": joints, "cameras": _fit_cameras(prev, cur, ip, ic, joints.s if joints else None)}
+        cams, cam_source = _fit_cameras(prev, cur, ip, ic, joints.s if joints else None)
+        by = {"joints": joints, "cameras": cams}
         rel = by[align] or by["cameras"]  # the cameras always determine one (no shared detected joints: the cameras)
         out.append(Alignment(
             rel,
             by["joints"].s if by["joints"] else float("nan"),
-            by["cameras"].s if by["cameras"] else float("nan"),
+            by["cameras"].s,
             _rms(rel.points(jc), jp),
             _rms(rel.points(cc), cp),
+            "joints" if rel is joints else cam_source,
         ))  # fmt: skip
     to_seq = {anchor: Similarity.identity()}
     for k in range(anchor + 1, len(windows)):
@@ -369,6 +377,10 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
                 off[k] = d - d0
                 ang[k] = np.degrees(np.arccos(np.clip(n @ n0, -1.0, 1.0)))
     scales = np.array([a.transform.s for a in al])
+    pair = [al[k].scale_source if k > anchor else al[k + 1].scale_source if k < anchor else "" for k in range(K)]  # towards the anchor
+    scale_from = ["people" if w.people else "neighbour" if pair[k] == "cameras" else "none" for k, w in enumerate(windows)]
+    flags = [f"{w.name}: scale unknown: no people, and the cameras it shares with its neighbour do not move (centres spread < "
+             f"{MIN_CAMERA_SPREAD_M} in its units): kept at the neighbour's" for w, f in zip(windows, scale_from) if f == "none"]
     alphas = np.array([w.alpha if w.people else np.nan for w in windows])  # a window without people has no alpha
     out = {
         "track_ids": np.array(ids, dtype=object),
@@ -389,7 +401,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "window_end": np.array([int(w.frame_index[-1]) + 1 for w in windows], np.int64),
         "window_alpha": alphas,
         "window_people": np.array([w.people for w in windows], np.int64),
-        "window_scale_from": np.array(["people" if w.people else "neighbour" for w in windows], dtype=object),
+        "window_scale_from": np.array(scale_from, dtype=object),
         "window_scale": scales,
         "window_rotation": np.stack([a.transform.R for a in al]),
         "window_translation": np.stack([a.transform.t for a in al]),
@@ -402,6 +414,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "scale_spread": float(scales.max() / scales.min() - 1.0),
         "alpha_spread": float(np.nanmax(alphas) / np.nanmin(alphas) - 1.0),
         "anchor": windows[anchor].name,
+        "stitch_flags": flags,
         "floor_offset_spread_m": float(np.nanmax(np.abs(off))) if np.isfinite(off).any() else float("nan"),
     }
     if floor0 is not None:

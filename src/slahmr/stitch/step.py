@@ -50,8 +50,9 @@ def stitch_files(windows: Sequence[tuple[str, str | Path]], frames: str | Path, 
         raise InputError(f"stitch: {e}") from None
     a0 = arts[int(order[0])]
     attrs = {k: d.pop(k) for k in _SUMMARY}
+    stitch_flags = d.pop("stitch_flags")
     attrs.update(stage=stage, windows=[w.name for w in wins], align=align, body_backend=backends.pop(), fps=float(a0.attrs["fps"]),
-                 width=int(a0.attrs["width"]), height=int(a0.attrs["height"]), flags=[f for w in wins for f in w.flags])
+                 width=int(a0.attrs["width"]), height=int(a0.attrs["height"]), flags=[f for w in wins for f in w.flags] + stitch_flags)
     inputs = {"frames": frames, **{f"window_{name}": p for name, p in windows}}
     artifacts.write(out, "stitch", d, attrs, params={"stage": stage, "align": align}, inputs=inputs)
     log.info("%s: %d windows, %d tracks, %d frames; scale spread %.3f, align RMS %s m, floor offsets %s m", out, len(wins),

@@ -343,6 +343,7 @@ def test_longvideo_window_without_people_is_carried_by_its_cameras():
         np.testing.assert_allclose(d["window_scale"], [1.0, 1.7, 1.2], rtol=1e-9)
         assert d["window_people"].tolist() == [2, 0, 2] and d["window_scale_from"].tolist() == ["people", "neighbour", "people"]
         assert d["anchor"] == "0-70" and np.isnan(d["window_alpha"][1]) and d["alpha_spread"] == pytest.approx(0.0)
+        assert d["scale_spread"] == pytest.approx(0.2)  # 1.2 / 1: the windows with people (the empty one's 1.7 is its SfM units)
         assert np.isnan(d["align_rms_m"][1:]).all()  # no person shared with the empty window
         m = d["track_mask"]
         assert m[:, :70].all() and not m[:, 70:90].any() and m[:, 90:].all()  # nobody fitted 70-90

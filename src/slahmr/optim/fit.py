@@ -109,6 +109,7 @@ def run_fit(
     record = {"fit": p, "body": dict(body_cfg or {}), "priors": dict(priors_cfg or {}), "seed": seed}
     if chunk.B == 0:
         if init is not None:
+            _check_tracks(init, artifacts.read(init, f"stage{stage - 1}"), chunk)
             inputs["init"] = init
         return write_empty_stage(stage, chunk, out, getattr(body, "name", "?"), getattr(prior, "kind", "?"), motion_desc, scene_ground,
                                  record, inputs, p["min_track_frames"])

@@ -68,7 +68,7 @@ STITCH = Schema(
         Attr("windows", "json", "the window chunk names, in order"),
         Attr("anchor", "str", "the window whose world is the sequence's: the first one with people"),
         Attr("align", "str", "joints or cameras: what the similarities were estimated on"),
-        Attr("scale_spread", "float", "max(window_scale) / min(window_scale) - 1: how much the windows disagree on scale"),
+        Attr("scale_spread", "float", "max(window_scale) / min(window_scale) - 1 over the windows with people: how much the windows disagree on scale (a window without people has no scale of its own)"),
         Attr("alpha_spread", "float", "max(window_alpha) / min(window_alpha) - 1 over the windows with people (SfM units differ per window: informative)"),
         Attr("floor_offset_spread_m", "float", "largest |floor_offset_m| (NaN without floors)", unit="m"),
         *(schema_attr(STAGE2, k) for k in ("body_backend", "fps", "width", "height")),  # the windows' (all alike)

@@ -382,6 +382,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
     flags = [f"{w.name}: scale unknown: no people, and the cameras it shares with its neighbour do not move (centres spread < "
              f"{MIN_CAMERA_SPREAD_M} in its units): kept at the neighbour's" for w, f in zip(windows, scale_from) if f == "none"]
     alphas = np.array([w.alpha if w.people else np.nan for w in windows])  # a window without people has no alpha
+    scales_people = np.where([w.people > 0 for w in windows], scales, np.nan)  # an empty window's scale is its SfM units' (no α)
     out = {
         "track_ids": np.array(ids, dtype=object),
         "frame_index": np.arange(N, dtype=np.int64),
@@ -411,7 +412,7 @@ def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "camer
         "camera_rms_m": np.array([a.camera_rms_m for a in al]),
         "floor_offset_m": off,
         "floor_angle_deg": ang,
-        "scale_spread": float(scales.max() / scales.min() - 1.0),
+        "scale_spread": float(np.nanmax(scales_people) / np.nanmin(scales_people) - 1.0),
         "alpha_spread": float(np.nanmax(alphas) / np.nanmin(alphas) - 1.0),
         "anchor": windows[anchor].name,
         "stitch_flags": flags,

@@ -83,7 +83,7 @@ def gauss_newton(Jc: Tensor, Jp: Tensor, Jg: Tensor, cols: Tensor, g: int, Jg0: 
 def to_dense(A: Banded) -> Tensor:
     """The full ``(B N n + g)`` square matrix (tests, small problems)."""
     B, N, n, _ = A.D.shape
-    g, F = A.G.shape[0], B * N * n
+    F = B * N * n
     M = A.D.new_zeros(A.size, A.size)
     for b in range(B):
         for k in range(N):

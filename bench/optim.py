@@ -149,6 +149,8 @@ def main() -> None:
         out["stage3_steps"] = res.state.run.steps
         out["stage3_evaluations"] = res.state.run.evaluations
         out["stage3_final_horizon"] = res.horizons[-1] if res.horizons else 0
+        for k, v in res.state.run.solver.items():  # the LM solver's figures (jacobians, jacobian_s, solve_s, eval_s, rejected, ...)
+            out[f"stage3_lm_{k}"] = v
         out["stage3_fallback"] = int(res.fallback)
         if res.fallback:
             out["stage3_fallback_reason"] = res.fallback_reason

@@ -45,6 +45,7 @@ class RunLog:
     opt_scale: bool = False  # whether alpha was a variable (set by the stage)
     ground: dict[str, Any] = field(default_factory=dict)  # the stage's use of the ground (set by the stage; optim.ground.ground_summary)
     history: dict[str, list[float]] = field(default_factory=dict)  # term -> value after each step (weighted)
+    solver: dict[str, Any] = field(default_factory=dict)  # a solver's own figures (stage 3's LM: motion_lm.run_lm)
 
     def record(self, terms: Mapping[str, float]) -> None:
         for k, v in terms.items():

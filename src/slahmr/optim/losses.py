@@ -20,6 +20,19 @@ def gmof(r: Tensor, sigma: float) -> Tensor:
     return s2 * r2 / (s2 + r2)
 
 
+def gmof_weight(r: Tensor, sigma: float) -> Tensor:
+    """``d gmof / d(r^2) = sigma^4 / (sigma^2 + r^2)^2``: the IRLS weight of :func:`gmof` at ``r``
+    (``gmof(r) ~ const + weight * r^2`` near ``r``, with the same gradient). Elementwise."""
+    s2 = sigma * sigma
+    d = s2 + r * r
+    return s2 * s2 / (d * d)
+
+
+def project_world(points_world: Tensor, cam_R: Tensor, cam_t: Tensor, intrins: Tensor, alpha: Tensor | float = 1.0) -> Tensor:
+    """Pixel projections (BxTxKx2) of world points (BxTxKx3), the cameras as in :func:`reprojection`."""
+    return project(transform_points(cam_R, cam_t, points_world, scale=alpha), intrins)
+
+
 def reprojection(
     points_world: Tensor,
     keypoints: Tensor,
@@ -43,8 +56,7 @@ def reprojection(
     Returns:
         scalar tensor.
     """
-    x_cam = transform_points(cam_R, cam_t, points_world, scale=alpha)
-    uv = project(x_cam, intrins)
+    uv = project_world(points_world, cam_R, cam_t, intrins, alpha)
     conf = keypoints[..., 2]
     if mask is not None:
         conf = conf * mask[..., None].to(conf.dtype)
@@ -107,12 +119,17 @@ def bone_length(joints: Tensor, parents: tuple[int, ...], mask: Tensor) -> Tenso
     Args:
         joints (BxTxJx3); parents (J,) with -1 for the root; mask (BxT).
     """
+    pair = mask[:, 1:] & mask[:, :-1]
+    d = bone_length_change(joints, parents)
+    return 0.5 * masked_sum((d * d).sum(-1), pair)
+
+
+def bone_length_change(joints: Tensor, parents: tuple[int, ...]) -> Tensor:
+    """``l_{t+1} - l_t`` of every bone (child, parent): (BxTxJx3) -> (Bx(T-1)x(J-1)), the residual of :func:`bone_length`."""
     child = [j for j, p in enumerate(parents) if p >= 0]
     par = [parents[j] for j in child]
     lengths = (joints[..., child, :] - joints[..., par, :]).norm(dim=-1)  # (B,T,J-1)
-    pair = mask[:, 1:] & mask[:, :-1]
-    d = lengths[:, 1:] - lengths[:, :-1]
-    return 0.5 * masked_sum((d * d).sum(-1), pair)
+    return lengths[:, 1:] - lengths[:, :-1]
 
 
 def contact_velocity(joints: Tensor, contacts: Tensor, mask: Tensor) -> Tensor:
@@ -147,9 +164,15 @@ def state_defect(pred, target, mask: Tensor, fps: float) -> Tensor:
         pred, target: :class:`~slahmr.priors.state.MotionState` with batch shape (B, K);
         mask (BxK): defects that count.
     """
-    h2 = 1.0 / (fps * fps)
     total = pred.trans.new_zeros(())
-    for name, scale in (("trans", 1.0), ("trans_vel", h2), ("root_orient", 1.0), ("root_orient_vel", h2), ("pose_body", 1.0), ("joints", 1.0), ("joints_vel", h2)):
-        d = getattr(pred, name) - getattr(target, name)
+    for scale, d in state_differences(pred, target, fps):
         total = total + scale * masked_sum((d * d).reshape(*d.shape[:2], -1).sum(-1), mask)
     return 0.5 * total
+
+
+def state_differences(pred, target, fps: float) -> list[tuple[float, Tensor]]:
+    """``(scale, pred - target)`` of every state component (:func:`state_defect`'s residuals,
+    weighted by ``scale``: 1, or ``1 / fps^2`` for velocities), each (B, K, ...)."""
+    h2 = 1.0 / (fps * fps)
+    comps = (("trans", 1.0), ("trans_vel", h2), ("root_orient", 1.0), ("root_orient_vel", h2), ("pose_body", 1.0), ("joints", 1.0), ("joints_vel", h2))
+    return [(scale, getattr(pred, name) - getattr(target, name)) for name, scale in comps]

@@ -56,6 +56,9 @@ TERMS = (
     "continuity",
 )
 
+# the terms with a residual form (MotionScene.residuals)
+GN_TERMS = ("joints2d", "motion_prior", "joint_consistency", "bone_length", "contact_vel", "continuity")
+
 
 @dataclass
 class Prediction:
@@ -216,6 +219,62 @@ class MotionScene:
     def evaluate(self, v: MotionVars, H: int) -> dict[str, Tensor]:
         """The terms at ``v`` over the horizon ``H``: what a solver minimises."""
         return self.terms(v, self.predict(v, H))
+
+    # -------------------------------------------------------------- residual form (Gauss-Newton)
+    def irls_weights(self, v: MotionVars, p: Prediction) -> Tensor:
+        """(B,H,17,2) the 2D term's IRLS factors at ``p``: ``conf sqrt(2 gmof'(e^2))`` on the masked
+        frames, so that ``joints2d ~ const + 0.5 |factor * e|^2`` near ``p`` with the same gradient
+        (:func:`~slahmr.optim.losses.gmof_weight`); constants of the Gauss-Newton model."""
+        H = p.H
+        with torch.no_grad():
+            e = self._pixel_error(v, p)
+            conf = self.keypoints[:, :H, :, 2] * p.mask[..., None].to(e.dtype)
+            return conf[..., None] * (2.0 * losses.gmof_weight(e, self.sigma)).sqrt()
+
+    def _pixel_error(self, v: MotionVars, p: Prediction) -> Tensor:
+        H = p.H
+        uv = losses.project_world(p.keypoints_w, self.cam_R[:, :H], self.cam_t[:, :H], self.intrins[:, :H], v.log_alpha.exp())
+        return uv - self.keypoints[:, :H, :, :2]
+
+    def residuals(self, v: MotionVars, weights: Mapping[str, float], irls: Tensor) -> Tensor:
+        """(B,S,m) the default objective's least-squares terms as residuals by frame slot, the full
+        horizon: ``w_k term_k ~ 0.5 |r_k|^2`` (equal for the sums of squares, the Gauss-Newton
+        model for the others), slot ``t`` holding the residuals of frame ``t`` and of the
+        transition ``t-1 -> t`` (so a slot depends on the states of frames ``t-1`` and ``t`` and on
+        the global variables only).
+
+        The terms (:data:`GN_TERMS`, those of non-zero weight): ``joints2d`` with the IRLS factors
+        ``irls`` (:meth:`irls_weights`), ``motion_prior``'s quadratic part ``(z - mean) / sigma``
+        (its ``log sigma`` part is not a square: in the evaluated objective only), and the
+        residuals of ``joint_consistency``, ``bone_length``, ``contact_vel`` (``sqrt(c)`` times
+        the displacement) and ``continuity`` (:func:`~slahmr.optim.losses.state_differences`).
+        ``pose_prior``, ``shape_prior``, ``init_motion_prior`` and ``contact_height`` are not sums
+        of squares and have no residuals here (a solver sees them through the exact gradient).
+        """
+        if not self.states.per_frame:
+            raise ValueError("the residual form needs the default objective (every frame's state a variable)")
+        p = self.predict(v, self.S)
+        B, S, m = p.mask.shape[0], self.S, p.mask
+        pair = (m[:, 1:] & m[:, :-1]).to(p.trans_w.dtype)  # (B,S-1) transition t-1 -> t, slot t
+        out: list[Tensor] = []
+
+        def add(name: str, r: Tensor, transition: bool) -> None:
+            w = float(weights.get(name, 0.0))
+            if w:
+                r = (w**0.5) * r.reshape(B, r.shape[1], -1)
+                out.append(torch.cat([r.new_zeros(B, 1, r.shape[-1]), r], 1) if transition else r)
+
+        add("joints2d", irls * self._pixel_error(v, p), False)
+        add("motion_prior", (p.latents - p.prior_mean) / p.prior_var.sqrt() * m[:, 1:, None].to(pair.dtype), True)
+        add("joint_consistency", (p.joints_p - p.joints_reg) * m[..., None, None].to(pair.dtype), False)
+        add("bone_length", losses.bone_length_change(p.joints_reg, SMPL_PARENTS) * pair[..., None], True)
+        c22 = p.contacts @ self.contact_expand
+        root_c = c22[:, 1:].clamp_min(1e-12).sqrt() * pair[..., None]
+        add("contact_vel", root_c[..., None] * (p.joints_p[:, 1:] - p.joints_p[:, :-1]), True)
+        dm = p.decoded_mask.to(pair.dtype)
+        diffs = [(scale**0.5) * d.reshape(B, S - 1, -1) for scale, d in losses.state_differences(p.decoded, p.decoded_target, self.fps)]
+        add("continuity", torch.cat(diffs, -1) * dm[..., None], True)
+        return torch.cat(out, -1)
 
 
 def weighted(terms: Mapping[str, Tensor], weights: Mapping[str, float]) -> dict[str, float]:

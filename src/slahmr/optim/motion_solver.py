@@ -31,6 +31,8 @@ from .horizon import HorizonSchedule
 from .lbfgs import RunLog, run_lbfgs
 from .motion_states import MotionVars
 
+SOLVERS = ("lbfgs", "lm", "lm+lbfgs")
+
 
 class Problem(Protocol):
     """What the solver needs from stage 3's problem (:class:`~slahmr.optim.motion.MotionScene`)."""
@@ -89,6 +91,8 @@ def optimise(
     opt_scale: bool,
     desc: str = "stage 3 (motion prior)",
     variable_scale: Mapping[str, float] | None = None,
+    solver: str = "lbfgs",
+    lm: Mapping[str, Any] | None = None,
 ) -> Solved:
     """Minimise ``sum_k w_k term_k`` from ``v0`` over the horizon schedule.
 
@@ -96,10 +100,38 @@ def optimise(
         schedule: ``steps.fit.stage3.schedule``; max_steps: cap on the outer steps (None: the
             schedule's own limit); lbfgs: ``lr``, ``max_iter``, ``history_size``,
             ``tolerance_change``; opt_scale: ``log_alpha`` is a variable; variable_scale:
-            ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none).
+            ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none); solver: ``lbfgs``
+            (the schedule), ``lm`` (:func:`~slahmr.optim.motion_lm.run_lm` over the whole tracks,
+            the schedule unused) or ``lm+lbfgs`` (``lm``, then the schedule from its result); lm:
+            ``steps.fit.stage3.lm``.
     Raises:
-        FloatingPointError when the initial loss is not finite.
+        FloatingPointError when the initial loss is not finite; ValueError for another solver.
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"stage-3 solver must be one of {SOLVERS}, got {solver!r}")
+    if solver.startswith("lm"):
+        from .motion_lm import run_lm
+
+        v_lm, run_1 = run_lm(problem, v0, weights, opt_scale, lm or {}, desc=f"{desc}, LM")
+        if solver == "lm":
+            return Solved(v_lm, run_1, [problem.S] * (run_1.steps + 1), [])
+        out = _optimise_lbfgs(problem, v_lm, weights, schedule, max_steps, lbfgs, opt_scale, desc, variable_scale)
+        run_2 = out.run
+        merged = RunLog(
+            steps=run_1.steps + run_2.steps, evaluations=run_1.evaluations + run_2.evaluations, diverged=run_2.diverged,
+            diverged_step=run_2.diverged_step + run_1.steps if run_2.diverged else -1, converged=run_2.converged,
+            wall_time_s=run_1.wall_time_s + run_2.wall_time_s, solver={**run_1.solver, "lbfgs_steps": run_2.steps, "lbfgs_evaluations": run_2.evaluations},
+            history={k: run_1.history.get(k, []) + run_2.history.get(k, [])[1:] for k in run_2.history},
+        )
+        return Solved(out.vars, merged, [problem.S] * run_1.steps + out.horizons, out.schedule_log)
+    return _optimise_lbfgs(problem, v0, weights, schedule, max_steps, lbfgs, opt_scale, desc, variable_scale)
+
+
+def _optimise_lbfgs(
+    problem: Problem, v0: MotionVars, weights: Mapping[str, float], schedule: Mapping[str, Any], max_steps: int | None,
+    lbfgs: Mapping[str, Any], opt_scale: bool, desc: str, variable_scale: Mapping[str, float] | None,
+) -> Solved:
+    """L-BFGS over the horizon schedule (:func:`optimise` with ``solver = "lbfgs"``)."""
     variables, params = scaled_leaves(v0, opt_scale, variable_scale or {})
     sched = HorizonSchedule.from_config(problem.S, schedule)
     n_steps = sched.num_steps if max_steps is None else min(sched.num_steps, int(max_steps))

@@ -251,7 +251,8 @@ def fit_stage3(
     run, horizons, slog, v, final = RunLog(), [], [], v0, _Final()
     try:
         v, run, horizons, slog = optimise(
-            scene, v0, weights, cfg["schedule"], cfg.get("max_steps"), lb, opt_scale, variable_scale=cfg.get("variable_scale")
+            scene, v0, weights, cfg["schedule"], cfg.get("max_steps"), lb, opt_scale, variable_scale=cfg.get("variable_scale"),
+            solver=cfg.get("solver", "lbfgs"), lm=cfg.get("lm"),
         )
         if run.diverged:
             flags.append(f"diverged at step {run.diverged_step}; kept the last good step")

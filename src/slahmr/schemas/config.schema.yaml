@@ -441,6 +441,26 @@ $defs:
           contact_height_threshold: {type: number, minimum: 0, default: 0.08, description: "metres; contacting joints may be this far from the floor for free"}
           max_steps: {type: [integer, "null"], minimum: 1, default: null, description: "cap on the outer steps (null: the schedule's own limit, 20 + 20 (ceil(S/10) + 1))"}
           max_iter: {type: [integer, "null"], minimum: 1, default: null, description: "L-BFGS iterations per outer step (null: steps.fit.lbfgs.max_iter, officially 20)"}
+          solver:
+            enum: [lbfgs, lm, lm+lbfgs]
+            default: lbfgs
+            description: >
+              lbfgs: L-BFGS over the horizon schedule (official); lm: Levenberg-Marquardt over the whole tracks on the
+              terms' residuals, the Gauss-Newton matrix block-tridiagonal by frame with the globals eliminated by a Schur
+              complement (the default objective only; optim/motion_lm.py, docs/optimisation.md "Stage-3 solver");
+              lm+lbfgs: `lm`, then L-BFGS over the schedule from its result
+          lm:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: the Levenberg-Marquardt solver (solver lm, lm+lbfgs)
+            properties:
+              max_iter: {type: integer, minimum: 1, default: 30, description: "iterations (one Jacobian each)"}
+              lambda: {type: number, exclusiveMinimum: 0, default: 0.001, description: "initial damping (Marquardt: times diag(J^T J))"}
+              max_lambda: {type: number, exclusiveMinimum: 0, default: 1.0e+10, description: stop when no step at a damping up to this one decreases the objective}
+              tolerance: {type: number, minimum: 0, default: 1.0e-6, description: stop when an accepted step lowers the objective by less than this (relative)}
+              probes: {type: integer, minimum: 1, default: 64, description: "Jacobian tangents per vectorised forward pass (memory against speed)"}
+              damping_floor: {type: number, minimum: 0, default: 1.0e-9, description: "the damping diagonal is at least this times its largest entry"}
           variable_scale:
             type: object
             default: {}

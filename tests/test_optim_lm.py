@@ -1,0 +1,137 @@
+"""slahmr.optim.motion_lm and the residual form of stage 3's default objective: the residuals are
+the terms' own, the coloured forward-mode Jacobian is the dense one, and Levenberg-Marquardt
+reaches the minimum L-BFGS reaches (toy body, tiny HuMoR, float64)."""
+
+import pytest
+import torch
+
+from parity_weights import fill_module
+from slahmr.config import step_params
+from slahmr.optim import banded, motion_lm
+from slahmr.optim.lbfgs import weighted_total
+from slahmr.optim.motion import GN_TERMS, MotionScene
+from slahmr.optim.motion_solver import optimise
+from slahmr.optim.stage3 import stage3_floors
+from slahmr.optim.stages import StageGround, world_joints
+from slahmr.priors.humor import HumorModel
+from stage3_models import stage2_start, tiny_init_gmm
+from test_optim_stage3 import one_thread  # noqa: F401  (autouse: one torch thread, as the fit runs)
+
+F64 = torch.float64
+LM = step_params("fit", {})["stage3"]["lm"]
+
+
+def small_motion() -> HumorModel:
+    """A narrow HuMoR with a small latent (fewer unknowns per frame: a faster Jacobian)."""
+    m = fill_module(HumorModel(latent_size=6, width=32, depth=2, decoder_depth=2).double()).eval()
+    with torch.no_grad():
+        for name, p in m.named_parameters():
+            if "decoder" in name and p.dim() == 2:
+                p.mul_(0.2)
+            p.requires_grad_(False)
+    return m
+
+
+@pytest.fixture(scope="module")
+def problem():
+    chunk, _, body, prior, s2, p = stage2_start(B=2, T=6)
+    cfg = p["stage3"]
+    floors, index, _ = stage3_floors(chunk, world_joints(body, s2), s2, cfg["floor"], StageGround())
+    scene = MotionScene(chunk, body, prior, small_motion(), tiny_init_gmm(), index, objective="default")
+    v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
+    return scene, v0, {k: float(w) for k, w in cfg["weights"].items()}
+
+
+def test_half_squared_residuals_are_the_terms(problem):
+    scene, v0, _ = problem
+    v = v0.detached()
+    gen = torch.Generator().manual_seed(0)
+    v.frame_trans += 0.02 * torch.randn(v.frame_trans.shape, generator=gen, dtype=F64)  # non-zero defects
+    v.latents += 0.1 * torch.randn(v.latents.shape, generator=gen, dtype=F64)
+    with torch.no_grad():
+        p = scene.predict(v, scene.S)
+        terms = scene.terms(v, p)
+        irls = scene.irls_weights(v, p)
+        for name in ("joint_consistency", "bone_length", "contact_vel", "continuity"):
+            r = scene.residuals(v, {name: 1.0}, irls)
+            torch.testing.assert_close(0.5 * (r * r).sum(), terms[name], rtol=1e-10, atol=1e-12)
+        r = scene.residuals(v, {"motion_prior": 1.0}, irls)
+        m = p.mask[:, 1:, None].to(F64)
+        log_part = 0.5 * ((torch.log(2 * torch.pi * p.prior_var)) * m).sum()
+        torch.testing.assert_close(0.5 * (r * r).sum() + log_part, terms["motion_prior"], rtol=1e-10, atol=1e-10)
+        assert scene.residuals(v, {"motion_prior": 4.0}, irls).abs().sum() == pytest.approx(2 * r.abs().sum().item(), rel=1e-12)
+    # the 2D term's IRLS model has the term's gradient at the linearisation point
+    leaves, _ = v.leaves(True)
+    g_term = torch.autograd.grad(scene.evaluate(leaves, scene.S)["joints2d"], leaves.frame_trans)[0]
+    r = scene.residuals(leaves, {"joints2d": 1.0}, irls)
+    g_model = torch.autograd.grad(0.5 * (r * r).sum(), leaves.frame_trans)[0]
+    torch.testing.assert_close(g_model, g_term, rtol=1e-9, atol=1e-9)
+    assert set(GN_TERMS) <= set(scene.evaluate(v, scene.S))
+
+
+def test_layout_round_trip_and_the_coloured_jacobian_is_the_dense_one(problem):
+    scene, v0, w = problem
+    lay = motion_lm.Layout.of(v0, True)
+    xf, xg = lay.split(v0)
+    back = lay.join(xf, xg, v0)
+    for k in v0.names():
+        assert torch.equal(getattr(back, k), getattr(v0, k)), k
+    with torch.no_grad():
+        irls = scene.irls_weights(v0, scene.predict(v0, scene.S))
+
+    def fn(f, g):
+        return scene.residuals(lay.join(f, g, v0), w, irls)
+
+    Jc, Jp, Jg, Jg0 = motion_lm.jacobian_blocks(fn, xf, xg, lay, 200)
+    A = banded.to_dense(banded.gauss_newton(Jc, Jp, Jg, lay.cols(), lay.g, Jg0))
+    # against J^T (J u) for random u: J u by one forward-mode product, J^T by one backward pass
+    # (the dense layout of banded.to_dense: track 0's frames, track 1's, then the globals)
+    gen = torch.Generator().manual_seed(3)
+    for _ in range(3):
+        uf, ug = torch.randn(xf.shape, generator=gen, dtype=F64), torch.randn(xg.shape, generator=gen, dtype=F64)
+        _, Ju = torch.func.jvp(fn, (xf, xg), (uf, ug))
+        _, pull = torch.func.vjp(fn, xf, xg)
+        JtJu = torch.cat([x.reshape(-1) for x in pull(Ju)])
+        torch.testing.assert_close(A @ torch.cat([uf.reshape(-1), ug]), JtJu, rtol=1e-9, atol=1e-9 * float(JtJu.abs().max()))
+
+
+def _lbfgs_minimum(scene, v0, w):
+    whole = {"chunk_size": None, "init_steps": 400, "chunk_steps": 400, "max_chunk_steps": 400, "min_chunk_steps": 400,
+             "small_change": 0.0, "neg_change": -1e30}
+    lb = {"lr": 1.0, "max_iter": 50, "history_size": 100, "tolerance_change": 1e-14}
+    return optimise(scene, v0, w, whole, 60, lb, True)
+
+
+def test_lm_reaches_the_lbfgs_minimum_deterministically(problem):
+    """Both from stage 2's trajectory: the objective within 1e-6 (relative) of L-BFGS's, the
+    variables within 1e-3 of the largest (positions m, velocities per frame, latents)."""
+    scene, v0, w = problem
+    ref = _lbfgs_minimum(scene, v0, w)
+    opts = {**LM, "max_iter": 60, "tolerance": 1e-12}
+    runs = [optimise(scene, v0, w, {}, None, {}, True, solver="lm", lm=opts) for _ in range(2)]
+    with torch.no_grad():
+        f_ref = float(weighted_total(scene.evaluate(ref.vars, scene.S), w))
+        f_lm = float(weighted_total(scene.evaluate(runs[0].vars, scene.S), w))
+    f0 = runs[0].run.history["total"][0]
+    assert f_lm < f0 and abs(f_lm - f_ref) <= 1e-6 * abs(f_ref), (f0, f_lm, f_ref)
+    for k in v0.names():
+        a, b = getattr(runs[0].vars, k), getattr(ref.vars, k)
+        assert float((a - b).abs().max()) <= 1e-3 * max(1.0, float(b.abs().max())), k
+        assert torch.equal(a, getattr(runs[1].vars, k)), k  # deterministic
+    s = runs[0].run.solver
+    assert runs[0].run.steps <= s["jacobians"] <= runs[0].run.steps + 1  # one per iteration (the last may accept no step)
+    assert runs[0].horizons == [scene.S] * (runs[0].run.steps + 1)
+
+
+def test_lm_then_lbfgs_and_the_solver_key(problem):
+    scene, v0, w = problem
+    whole = {"chunk_size": None, "init_steps": 5, "chunk_steps": 5, "max_chunk_steps": 5, "min_chunk_steps": 5}
+    lb = {"lr": 1.0, "max_iter": 20, "history_size": 20, "tolerance_change": 1e-12}
+    both = optimise(scene, v0, w, whole, 5, lb, True, solver="lm+lbfgs", lm={**LM, "max_iter": 3})
+    lm = both.run.solver
+    assert lm["jacobians"] == 3 and lm["lbfgs_steps"] >= 1 and both.run.steps == 3 + lm["lbfgs_steps"]
+    h = both.run.history["total"]
+    assert len(h) == both.run.steps + 1 and h[-1] <= h[3] <= h[0]
+    with pytest.raises(ValueError, match="solver"):
+        optimise(scene, v0, w, whole, 5, lb, True, solver="newton")
+    assert step_params("fit", {})["stage3"]["solver"] == "lbfgs"

@@ -51,21 +51,23 @@ def test_half_squared_residuals_are_the_terms(problem):
     with torch.no_grad():
         p = scene.predict(v, scene.S)
         terms = scene.terms(v, p)
-        irls = scene.irls_weights(v, p)
+        const = scene.gn_constants(v, p)
         for name in ("joint_consistency", "bone_length", "contact_vel", "continuity"):
-            r = scene.residuals(v, {name: 1.0}, irls)
+            r, first = scene.residuals(v, {name: 1.0}, const)
+            assert first.numel() == 0
             torch.testing.assert_close(0.5 * (r * r).sum(), terms[name], rtol=1e-10, atol=1e-12)
-        r = scene.residuals(v, {"motion_prior": 1.0}, irls)
+        r, _ = scene.residuals(v, {"motion_prior": 1.0}, const)
         m = p.mask[:, 1:, None].to(F64)
         log_part = 0.5 * ((torch.log(2 * torch.pi * p.prior_var)) * m).sum()
         torch.testing.assert_close(0.5 * (r * r).sum() + log_part, terms["motion_prior"], rtol=1e-10, atol=1e-10)
-        assert scene.residuals(v, {"motion_prior": 4.0}, irls).abs().sum() == pytest.approx(2 * r.abs().sum().item(), rel=1e-12)
-    # the 2D term's IRLS model has the term's gradient at the linearisation point
-    leaves, _ = v.leaves(True)
-    g_term = torch.autograd.grad(scene.evaluate(leaves, scene.S)["joints2d"], leaves.frame_trans)[0]
-    r = scene.residuals(leaves, {"joints2d": 1.0}, irls)
-    g_model = torch.autograd.grad(0.5 * (r * r).sum(), leaves.frame_trans)[0]
-    torch.testing.assert_close(g_model, g_term, rtol=1e-9, atol=1e-9)
+        assert scene.residuals(v, {"motion_prior": 4.0}, const)[0].abs().sum() == pytest.approx(2 * r.abs().sum().item(), rel=1e-12)
+    # the 2D term's IRLS model and the GMM's EM bound have their term's gradient at the point
+    for name, wrt in (("joints2d", "frame_trans"), ("init_motion_prior", "joints_vel")):
+        leaves, _ = v.leaves(True)
+        g_term = torch.autograd.grad(scene.evaluate(leaves, scene.S)[name], getattr(leaves, wrt))[0]
+        r, first = scene.residuals(leaves, {name: 1.0}, const)
+        g_model = torch.autograd.grad(0.5 * (r * r).sum() + 0.5 * (first * first).sum(), getattr(leaves, wrt))[0]
+        torch.testing.assert_close(g_model, g_term, rtol=1e-9, atol=1e-9 * float(g_term.abs().max()))
     assert set(GN_TERMS) <= set(scene.evaluate(v, scene.S))
 
 
@@ -77,10 +79,10 @@ def test_layout_round_trip_and_the_coloured_jacobian_is_the_dense_one(problem):
     for k in v0.names():
         assert torch.equal(getattr(back, k), getattr(v0, k)), k
     with torch.no_grad():
-        irls = scene.irls_weights(v0, scene.predict(v0, scene.S))
+        const = scene.gn_constants(v0, scene.predict(v0, scene.S))
 
     def fn(f, g):
-        return scene.residuals(lay.join(f, g, v0), w, irls)
+        return scene.residuals(lay.join(f, g, v0), w, const)
 
     Jc, Jp, Jg, Jg0 = motion_lm.jacobian_blocks(fn, xf, xg, lay, 200)
     A = banded.to_dense(banded.gauss_newton(Jc, Jp, Jg, lay.cols(), lay.g, Jg0))
@@ -92,6 +94,7 @@ def test_layout_round_trip_and_the_coloured_jacobian_is_the_dense_one(problem):
         _, Ju = torch.func.jvp(fn, (xf, xg), (uf, ug))
         _, pull = torch.func.vjp(fn, xf, xg)
         JtJu = torch.cat([x.reshape(-1) for x in pull(Ju)])
+        assert Ju[1].abs().max() > 0  # the first state's residuals are in
         torch.testing.assert_close(A @ torch.cat([uf.reshape(-1), ug]), JtJu, rtol=1e-9, atol=1e-9 * float(JtJu.abs().max()))
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import Tensor
@@ -57,7 +57,14 @@ TERMS = (
 )
 
 # the terms with a residual form (MotionScene.residuals)
-GN_TERMS = ("joints2d", "motion_prior", "joint_consistency", "bone_length", "contact_vel", "continuity")
+GN_TERMS = ("joints2d", "motion_prior", "init_motion_prior", "joint_consistency", "bone_length", "contact_vel", "continuity")
+
+
+class GNConstants(NamedTuple):
+    """What the Gauss-Newton model holds fixed at its point (:meth:`MotionScene.gn_constants`)."""
+
+    joints2d: Tensor  # (B,S,17,2) IRLS factors of the 2D term
+    init_resp: Tensor  # (B,K) the initial-state GMM's responsibilities
 
 
 @dataclass
@@ -221,35 +228,41 @@ class MotionScene:
         return self.terms(v, self.predict(v, H))
 
     # -------------------------------------------------------------- residual form (Gauss-Newton)
-    def irls_weights(self, v: MotionVars, p: Prediction) -> Tensor:
-        """(B,H,17,2) the 2D term's IRLS factors at ``p``: ``conf sqrt(2 gmof'(e^2))`` on the masked
-        frames, so that ``joints2d ~ const + 0.5 |factor * e|^2`` near ``p`` with the same gradient
-        (:func:`~slahmr.optim.losses.gmof_weight`); constants of the Gauss-Newton model."""
+    def gn_constants(self, v: MotionVars, p: Prediction) -> GNConstants:
+        """The constants of the Gauss-Newton model at ``p`` (:class:`GNConstants`): the 2D term's
+        IRLS factors ``conf sqrt(2 gmof'(e^2))`` on the masked frames, so that ``joints2d ~ const +
+        0.5 |factor * e|^2`` near ``p`` with the same gradient
+        (:func:`~slahmr.optim.losses.gmof_weight`), and the initial-state GMM's responsibilities
+        (its EM bound ``-log p(x) <= const + sum_k gamma_k 0.5 |y_k|^2``, equal with the same
+        gradient at ``p``)."""
         H = p.H
         with torch.no_grad():
             e = self._pixel_error(v, p)
             conf = self.keypoints[:, :H, :, 2] * p.mask[..., None].to(e.dtype)
-            return conf[..., None] * (2.0 * losses.gmof_weight(e, self.sigma)).sqrt()
+            factors = conf[..., None] * (2.0 * losses.gmof_weight(e, self.sigma)).sqrt()
+            resp = torch.softmax(self.init_gmm.component_log_prob(init_state_features(p.x0)), -1).to(e.dtype)
+        return GNConstants(factors, resp)
 
     def _pixel_error(self, v: MotionVars, p: Prediction) -> Tensor:
         H = p.H
         uv = losses.project_world(p.keypoints_w, self.cam_R[:, :H], self.cam_t[:, :H], self.intrins[:, :H], v.log_alpha.exp())
         return uv - self.keypoints[:, :H, :, :2]
 
-    def residuals(self, v: MotionVars, weights: Mapping[str, float], irls: Tensor) -> Tensor:
-        """(B,S,m) the default objective's least-squares terms as residuals by frame slot, the full
-        horizon: ``w_k term_k ~ 0.5 |r_k|^2`` (equal for the sums of squares, the Gauss-Newton
-        model for the others), slot ``t`` holding the residuals of frame ``t`` and of the
-        transition ``t-1 -> t`` (so a slot depends on the states of frames ``t-1`` and ``t`` and on
-        the global variables only).
+    def residuals(self, v: MotionVars, weights: Mapping[str, float], const: GNConstants) -> tuple[Tensor, Tensor]:
+        """The default objective's terms as residuals over the full horizon, ``w_k term_k ~ 0.5
+        |r_k|^2`` (equal for the sums of squares, the Gauss-Newton model at ``const``'s point,
+        :meth:`gn_constants`, for the others): ``(slots (B,S,m), first (B,m0))``, slot ``t``
+        holding the residuals of frame ``t`` and of the transition ``t-1 -> t`` (so a slot depends
+        on the states of frames ``t-1`` and ``t`` and on the global variables only), ``first``
+        those of each track's first state alone.
 
-        The terms (:data:`GN_TERMS`, those of non-zero weight): ``joints2d`` with the IRLS factors
-        ``irls`` (:meth:`irls_weights`), ``motion_prior``'s quadratic part ``(z - mean) / sigma``
-        (its ``log sigma`` part is not a square: in the evaluated objective only), and the
-        residuals of ``joint_consistency``, ``bone_length``, ``contact_vel`` (``sqrt(c)`` times
-        the displacement) and ``continuity`` (:func:`~slahmr.optim.losses.state_differences`).
-        ``pose_prior``, ``shape_prior``, ``init_motion_prior`` and ``contact_height`` are not sums
-        of squares and have no residuals here (a solver sees them through the exact gradient).
+        The terms (:data:`GN_TERMS`, those of non-zero weight): ``joints2d`` with the IRLS factors,
+        ``motion_prior``'s quadratic part ``(z - mean) / sigma`` (its ``log sigma`` part is not a
+        square: in the evaluated objective only), the residuals of ``joint_consistency``,
+        ``bone_length``, ``contact_vel`` (``sqrt(c)`` times the displacement) and ``continuity``
+        (:func:`~slahmr.optim.losses.state_differences`), and in ``first`` the initial-state
+        GMM's whitened residuals times ``sqrt(gamma_k)``. ``pose_prior``, ``shape_prior`` and
+        ``contact_height`` have no residuals (a solver sees them through the exact gradient).
         """
         if not self.states.per_frame:
             raise ValueError("the residual form needs the default objective (every frame's state a variable)")
@@ -264,7 +277,7 @@ class MotionScene:
                 r = (w**0.5) * r.reshape(B, r.shape[1], -1)
                 out.append(torch.cat([r.new_zeros(B, 1, r.shape[-1]), r], 1) if transition else r)
 
-        add("joints2d", irls * self._pixel_error(v, p), False)
+        add("joints2d", const.joints2d * self._pixel_error(v, p), False)
         add("motion_prior", (p.latents - p.prior_mean) / p.prior_var.sqrt() * m[:, 1:, None].to(pair.dtype), True)
         add("joint_consistency", (p.joints_p - p.joints_reg) * m[..., None, None].to(pair.dtype), False)
         add("bone_length", losses.bone_length_change(p.joints_reg, SMPL_PARENTS) * pair[..., None], True)
@@ -274,7 +287,10 @@ class MotionScene:
         dm = p.decoded_mask.to(pair.dtype)
         diffs = [(scale**0.5) * d.reshape(B, S - 1, -1) for scale, d in losses.state_differences(p.decoded, p.decoded_target, self.fps)]
         add("continuity", torch.cat(diffs, -1) * dm[..., None], True)
-        return torch.cat(out, -1)
+        w0 = float(weights.get("init_motion_prior", 0.0))  # (its max(1, S / H) is 1 over the full horizon)
+        y = self.init_gmm.whitened(init_state_features(p.x0), pair.dtype)  # (B,K,D)
+        first = ((w0 * const.init_resp)[..., None].sqrt() * y).reshape(B, -1) if w0 else pair.new_zeros(B, 0)
+        return (torch.cat(out, -1) if out else pair.new_zeros(B, S, 0)), first
 
 
 def weighted(terms: Mapping[str, Tensor], weights: Mapping[str, float]) -> dict[str, float]:

@@ -136,10 +136,10 @@ class Layout:
 
 
 def jacobian_blocks(residual_fn, x_frames: Tensor, x_glob: Tensor, lay: Layout, chunk: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """The per-slot Jacobians of ``residual_fn(frames, globals) -> (B, N + 1, m)`` for
-    :func:`~slahmr.optim.banded.gauss_newton`: Jc, Jp (B,N,m,n), Jg (B,N,m,q), Jg0 (B,m,q)
-    (slot ``k + 1`` of the residuals is banded slot ``k``; slot 0, the first frame, sees the
-    globals only), in the residuals' dtype. ``chunk`` tangents per ``vmap`` call; each chunk's
+    """The per-slot Jacobians of ``residual_fn(frames, globals) -> ((B, N + 1, m), (B, m0))`` for
+    :func:`~slahmr.optim.banded.gauss_newton`: Jc, Jp (B,N,m,n), Jg (B,N,m,q), Jg0 (B,m+m0,q)
+    (slot ``k + 1`` of the residuals is banded slot ``k``; slot 0, the first frame, and the
+    ``m0`` residuals of the first state see the globals only), in the residuals' dtype. ``chunk`` tangents per ``vmap`` call; each chunk's
     products are sorted into the blocks as they come (the probes of :meth:`Layout.probes`)."""
     B, N, n = lay.B, lay.N, lay.n
     tf, tg = lay.probes()
@@ -150,19 +150,19 @@ def jacobian_blocks(residual_fn, x_frames: Tensor, x_glob: Tensor, lay: Layout, 
 
     Jc = Jp = Jg = Jg0 = None
     for i in range(0, tf.shape[0], chunk):
-        out = vmap(one)(tf[i : i + chunk], tg[i : i + chunk])  # (K, B, N+1, m)
+        out, first = vmap(one)(tf[i : i + chunk], tg[i : i + chunk])  # (K, B, N+1, m), (K, B, m0)
         if Jc is None:
-            m = out.shape[-1]
+            m, q = out.shape[-1], lay.p + lay.s
             Jc, Jp = out.new_zeros(B, N, m, n), out.new_zeros(B, N, m, n)
-            Jg, Jg0 = out.new_zeros(B, N, m, lay.p + lay.s), out.new_zeros(B, m, lay.p + lay.s)
+            Jg, Jg0 = out.new_zeros(B, N, m, q), out.new_zeros(B, m + first.shape[-1], q)
         for a, probe in enumerate(range(i, i + out.shape[0])):
             if probe < 2 * n:  # frame unknown j of the blocks of colour c: slot k sees block k (Jc) and k - 1 (Jp)
                 c, j = divmod(probe, n)
                 Jc[:, c::2, :, j] = out[a, :, 1 + c :: 2]
                 Jp[:, 1 - c :: 2, :, j] = out[a, :, 2 - c :: 2]
-            else:
+            else:  # the first state's residuals see the globals only
                 Jg[..., probe - 2 * n] = out[a, :, 1:]
-                Jg0[..., probe - 2 * n] = out[a, :, 0]
+                Jg0[..., probe - 2 * n] = torch.cat([out[a, :, 0], first[a]], -1)
     return Jc, Jp, Jg, Jg0
 
 
@@ -172,7 +172,7 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
 
     Args:
         problem: a :class:`~slahmr.optim.motion.MotionScene` with the default objective (``S``,
-            ``evaluate``, ``irls_weights``, ``predict``, ``residuals``); opt_scale: ``log_alpha``
+            ``evaluate``, ``gn_constants``, ``predict``, ``residuals``); opt_scale: ``log_alpha``
             is a variable; options: ``steps.fit.stage3.lm`` (``max_iter``, ``lambda``, ``max_lambda``,
             ``tolerance``, ``probes``, ``damping_floor``: the schema's descriptions).
     Returns:
@@ -218,10 +218,10 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
     for it in range(int(o["max_iter"])):
         t = time.perf_counter()
         with torch.no_grad():
-            irls = problem.irls_weights(v, problem.predict(v, S))
+            const = problem.gn_constants(v, problem.predict(v, S))
 
-        def residual_fn(frames: Tensor, glob: Tensor, like=v, irls=irls) -> Tensor:
-            return problem.residuals(lay.join(frames, glob, like), weights, irls)
+        def residual_fn(frames: Tensor, glob: Tensor, like=v, const=const) -> tuple[Tensor, Tensor]:
+            return problem.residuals(lay.join(frames, glob, like), weights, const)
 
         Jc, Jp, Jg, Jg0 = jacobian_blocks(residual_fn, x_f, x_g, lay, int(o["probes"]))
         A = banded.gauss_newton(Jc, Jp, Jg, cols, lay.g, Jg0)  # in the problem's dtype (memory), then float64
@@ -264,7 +264,7 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
         f, terms, grad = objective(v, True)
         run.steps = it + 1
         run.record({**{k: weights.get(k, 0.0) * float(x) for k, x in terms.items()}, "total": f})
-        log.debug("%s: iteration %d, loss %.6g, lambda %.3g", desc, it, f, lam)
+        log.info("%s: iteration %d, loss %.6g, lambda %.3g, %.1f s (Jacobians %.1f s)", desc, it, f, lam, time.perf_counter() - t_start, timing["jacobian_s"])
         if f_old - f <= float(o["tolerance"]) * max(1.0, abs(f_old)):
             run.converged = True
             break

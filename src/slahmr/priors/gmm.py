@@ -98,10 +98,15 @@ class GaussianMixture(nn.Module):
         Computed in ``dtype`` (default float64, also if the module was cast with ``.to``); one
         matrix product ``x [U_1 ... U_K]`` gives every component's whitened residual.
         """
+        y = self.whitened(x, dtype)
+        return self.log_norm.to(dtype) - 0.5 * (y * y).sum(-1)
+
+    def whitened(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
+        """Every component's whitened residual ``y_k = (x - mu_k)^T U_k`` (``Sigma_k^{-1} = U_k U_k^T``),
+        in ``dtype``. (..., D) -> (..., K, D)."""
         self._check_dim(x)
         K, D = self.means.shape
-        y = (x.to(dtype) @ self.prec_chol_cat.to(dtype)).reshape(*x.shape[:-1], K, D) - self.means_prec.to(dtype)
-        return self.log_norm.to(dtype) - 0.5 * (y * y).sum(-1)
+        return (x.to(dtype) @ self.prec_chol_cat.to(dtype)).reshape(*x.shape[:-1], K, D) - self.means_prec.to(dtype)
 
     def log_prob(self, x: Tensor, dtype: torch.dtype = torch.float64) -> Tensor:
         """``log p(x)`` (logsumexp over components), computed in ``dtype``. (..., D) -> (...).

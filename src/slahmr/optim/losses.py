@@ -150,7 +150,12 @@ def contact_height(heights: Tensor, contacts: Tensor, mask: Tensor, threshold: f
     Args:
         heights (BxTxJ): signed joint heights above the floor (metres); contacts (BxTxJ); mask (BxT).
     """
-    return masked_sum((contacts * torch.relu(heights.abs() - threshold)).sum(-1), mask)
+    return masked_sum(contact_height_penalty(heights, contacts, threshold).sum(-1), mask)
+
+
+def contact_height_penalty(heights: Tensor, contacts: Tensor, threshold: float = 0.08) -> Tensor:
+    """``c_{t,j} relu(|h_{t,j}| - threshold)`` per joint and frame (BxTxJ), :func:`contact_height`'s summands."""
+    return contacts * torch.relu(heights.abs() - threshold)
 
 
 def state_defect(pred, target, mask: Tensor, fps: float) -> Tensor:

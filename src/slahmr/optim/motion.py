@@ -57,7 +57,7 @@ TERMS = (
 )
 
 # the terms with a residual form (MotionScene.residuals)
-GN_TERMS = ("joints2d", "motion_prior", "init_motion_prior", "joint_consistency", "bone_length", "contact_vel", "continuity")
+GN_TERMS = ("joints2d", "motion_prior", "init_motion_prior", "joint_consistency", "bone_length", "contact_vel", "contact_height", "continuity")
 
 
 class GNConstants(NamedTuple):
@@ -260,9 +260,11 @@ class MotionScene:
         ``motion_prior``'s quadratic part ``(z - mean) / sigma`` (its ``log sigma`` part is not a
         square: in the evaluated objective only), the residuals of ``joint_consistency``,
         ``bone_length``, ``contact_vel`` (``sqrt(c)`` times the displacement) and ``continuity``
-        (:func:`~slahmr.optim.losses.state_differences`), and in ``first`` the initial-state
-        GMM's whitened residuals times ``sqrt(gamma_k)``. ``pose_prior``, ``shape_prior`` and
-        ``contact_height`` have no residuals (a solver sees them through the exact gradient).
+        (:func:`~slahmr.optim.losses.state_differences`), ``contact_height`` as ``sqrt(2 w f)`` of
+        each contact joint's penalty ``f`` from frame 1 on (a rank-one model of a kinked term), and
+        in ``first`` the initial-state GMM's whitened residuals times ``sqrt(gamma_k)``.
+        ``pose_prior`` and ``shape_prior`` have no residuals (a solver sees them through the exact
+        gradient).
         """
         if not self.states.per_frame:
             raise ValueError("the residual form needs the default objective (every frame's state a variable)")
@@ -284,6 +286,12 @@ class MotionScene:
         c22 = p.contacts @ self.contact_expand
         root_c = c22[:, 1:].clamp_min(1e-12).sqrt() * pair[..., None]
         add("contact_vel", root_c[..., None] * (p.joints_p[:, 1:] - p.joints_p[:, :-1]), True)
+        # contact height (not a square): sqrt(2 w f) per contact joint, rank one per joint and frame;
+        # from frame 1 (frame 0's contacts are those of the transition 0 -> 1: not in slot 0)
+        pen = losses.contact_height_penalty(p.joints_p[..., 2], c22, self.contact_threshold)[:, 1:, list(CONTACT_JOINTS)] * pair[..., None]
+        w_h = float(weights.get("contact_height", 0.0))
+        if w_h:
+            out.append(torch.cat([pen.new_zeros(B, 1, pen.shape[-1]), (2.0 * w_h * pen + 1e-12).sqrt()], 1))
         dm = p.decoded_mask.to(pair.dtype)
         diffs = [(scale**0.5) * d.reshape(B, S - 1, -1) for scale, d in losses.state_differences(p.decoded, p.decoded_target, self.fps)]
         add("continuity", torch.cat(diffs, -1) * dm[..., None], True)

@@ -7,8 +7,10 @@ gives the horizon ``H``, after it the schedule's bookkeeping (the total minus th
 the official code) decides to advance or stop.
 
 The solver sees the problem only through :class:`Problem`: the track length, the terms of a set
-of variables over a horizon, and the variables' own ``leaves`` / ``detached``. Another solver
-(Gauss-Newton on the terms' residuals, say) can replace :func:`optimise` without touching them.
+of variables over a horizon, and the variables' own ``leaves`` / ``detached``. The other solver,
+Levenberg-Marquardt on the terms' residuals (``solver: lm`` or ``lm+lbfgs``,
+:mod:`~slahmr.optim.motion_lm`), also needs the residual form of the default objective
+(``gn_constants``, ``residuals``, ``predict`` of :class:`~slahmr.optim.motion.MotionScene`).
 
 **Variable scales** (``steps.fit.stage3.variable_scale``): L-BFGS starts every memory from a
 multiple of the identity, so variables of very different curvature (with the default objective

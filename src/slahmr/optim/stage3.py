@@ -3,7 +3,8 @@
 :func:`fit_stage3` starts from stage 2's per-frame world trajectory, fits the initial floor(s) to
 its feet (:func:`~slahmr.optim.floor.initial_floors`), builds the problem
 (:class:`~slahmr.optim.motion.MotionScene` and its variables at stage 2's trajectory), runs the
-solver (:func:`~slahmr.optim.motion_solver.optimise`: L-BFGS over the chunked horizon) and
+solver (:func:`~slahmr.optim.motion_solver.optimise`, ``steps.fit.stage3.solver``: L-BFGS over
+the chunked horizon, or Levenberg-Marquardt, :mod:`~slahmr.optim.motion_lm`) and
 evaluates the result over each whole track, scattered back into the chunk's frames.
 
 Failure handling: a non-finite loss or parameter during the loop restores the last good step

@@ -71,6 +71,32 @@ def test_half_squared_residuals_are_the_terms(problem):
     assert set(GN_TERMS) <= set(scene.evaluate(v, scene.S))
 
 
+def test_a_gmm_pose_prior_enters_through_its_em_model(problem):
+    """The pose residual's gradient and Gauss-Newton matrix are the EM bound's: at the point,
+    ``J^T r`` is the pose-prior term's gradient."""
+    import numpy as np
+
+    from slahmr.priors.gmm import GaussianMixture
+    from slahmr.priors.pose import GMMPosePrior
+
+    scene0, v0, _ = problem
+    g = np.random.default_rng(1)
+    gmm = GaussianMixture([0.3, 0.7], 0.2 * g.normal(size=(2, 63)), np.stack([np.eye(63) * s for s in (0.5, 2.0)]))
+    prior = GMMPosePrior(gmm, np.zeros(63), np.eye(63))
+    c = scene0.chunk
+    scene = MotionScene(c, scene0.body, prior, scene0.motion, scene0.init_gmm, scene0.states.floor_index, objective="default")
+    scene.states.log_alpha_ref = scene0.states.log_alpha_ref
+    w = {"pose_prior": 0.3}
+    with torch.no_grad():
+        const = scene.gn_constants(v0, scene.predict(v0, scene.S), w)
+    assert const.pose is not None and scene.gn_constants(v0, scene.predict(v0, scene.S)).pose is None
+    leaves, _ = v0.leaves(True)
+    g_term = torch.autograd.grad(0.3 * scene.evaluate(leaves, scene.S)["pose_prior"], leaves.frame_pose_z)[0]
+    r, _ = scene.residuals(leaves, w, const)
+    g_model = torch.autograd.grad(0.5 * (r * r).sum(), leaves.frame_pose_z)[0]
+    torch.testing.assert_close(g_model, g_term, rtol=1e-8, atol=1e-8 * float(g_term.abs().max()))
+
+
 def test_layout_round_trip_and_the_coloured_jacobian_is_the_dense_one(problem):
     scene, v0, w = problem
     lay = motion_lm.Layout.of(v0, True)

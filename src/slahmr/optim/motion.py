@@ -65,6 +65,7 @@ class GNConstants(NamedTuple):
 
     joints2d: Tensor  # (B,S,17,2) IRLS factors of the 2D term
     init_resp: Tensor  # (B,K) the initial-state GMM's responsibilities
+    pose: tuple[Tensor, Tensor, Tensor] | None = None  # a GMM pose prior's EM model per frame: (var0 (B,S,D), L (B,S,D,D), L^-1 g0 (B,S,D))
 
 
 @dataclass
@@ -228,20 +229,41 @@ class MotionScene:
         return self.terms(v, self.predict(v, H))
 
     # -------------------------------------------------------------- residual form (Gauss-Newton)
-    def gn_constants(self, v: MotionVars, p: Prediction) -> GNConstants:
+    def gn_constants(self, v: MotionVars, p: Prediction, weights: Mapping[str, float] | None = None) -> GNConstants:
         """The constants of the Gauss-Newton model at ``p`` (:class:`GNConstants`): the 2D term's
         IRLS factors ``conf sqrt(2 gmof'(e^2))`` on the masked frames, so that ``joints2d ~ const +
         0.5 |factor * e|^2`` near ``p`` with the same gradient
         (:func:`~slahmr.optim.losses.gmof_weight`), and the initial-state GMM's responsibilities
         (its EM bound ``-log p(x) <= const + sum_k gamma_k 0.5 |y_k|^2``, equal with the same
-        gradient at ``p``)."""
+        gradient at ``p``); with ``weights``, a GMM pose prior's EM model (:meth:`_pose_model`)."""
         H = p.H
         with torch.no_grad():
             e = self._pixel_error(v, p)
             conf = self.keypoints[:, :H, :, 2] * p.mask[..., None].to(e.dtype)
             factors = conf[..., None] * (2.0 * losses.gmof_weight(e, self.sigma)).sqrt()
             resp = torch.softmax(self.init_gmm.component_log_prob(init_state_features(p.x0)), -1).to(e.dtype)
-        return GNConstants(factors, resp)
+            pose = self._pose_model(p, float(weights.get("pose_prior", 0.0))) if weights is not None else None
+        return GNConstants(factors, resp, pose)
+
+    def _pose_model(self, p: Prediction, w: float) -> tuple[Tensor, Tensor, Tensor] | None:
+        """A GMM pose prior (``energy = -2 log p(var) + const`` over whitened variables, the prior's
+        ``white`` mixture) as its EM bound at ``p``'s poses: ``w E ~ const + w sum_k gamma_k |y_k|^2``,
+        Hessian ``H = 2 w sum_k gamma_k U_k U_k^T = L L^T`` and gradient ``g0``, written as the
+        residual ``L^-1 g0 + L^T (var - var0)`` (same gradient and Hessian; :meth:`residuals`).
+        None for another prior or a zero weight."""
+        gmm = getattr(self.pose_prior, "white", None)
+        if not w or gmm is None:
+            return None
+        var0 = self.pose_prior.encode(p.pose_body)  # (B,S,D)
+        dt = torch.float64
+        y = gmm.whitened(var0, dt)  # (B,S,K,D)
+        gamma = torch.softmax(gmm.component_log_prob(var0, dt), -1)  # (B,S,K)
+        U = gmm.prec_chol.to(dt)  # (K,D,D)
+        H = 2.0 * w * torch.einsum("bsk,kij,klj->bsil", gamma, U, U)
+        g0 = 2.0 * w * torch.einsum("bsk,bskj,kij->bsi", gamma, y, U)
+        L = torch.linalg.cholesky(H + 1e-9 * torch.eye(H.shape[-1], dtype=dt))
+        c0 = torch.linalg.solve_triangular(L, g0[..., None], upper=False)[..., 0]
+        return var0.detach(), L.to(var0.dtype), c0.to(var0.dtype)
 
     def _pixel_error(self, v: MotionVars, p: Prediction) -> Tensor:
         H = p.H
@@ -262,9 +284,9 @@ class MotionScene:
         ``bone_length``, ``contact_vel`` (``sqrt(c)`` times the displacement) and ``continuity``
         (:func:`~slahmr.optim.losses.state_differences`), ``contact_height`` as ``sqrt(2 w f)`` of
         each contact joint's penalty ``f`` from frame 1 on (a rank-one model of a kinked term), and
-        in ``first`` the initial-state GMM's whitened residuals times ``sqrt(gamma_k)``.
-        ``pose_prior`` and ``shape_prior`` have no residuals (a solver sees them through the exact
-        gradient).
+        in ``first`` the initial-state GMM's whitened residuals times ``sqrt(gamma_k)``; a GMM
+        ``pose_prior`` through its EM model (``const.pose``, :meth:`_pose_model`). Another pose
+        prior and ``shape_prior`` have no residuals (a solver sees them through the exact gradient).
         """
         if not self.states.per_frame:
             raise ValueError("the residual form needs the default objective (every frame's state a variable)")
@@ -281,6 +303,10 @@ class MotionScene:
 
         add("joints2d", const.joints2d * self._pixel_error(v, p), False)
         add("motion_prior", (p.latents - p.prior_mean) / p.prior_var.sqrt() * m[:, 1:, None].to(pair.dtype), True)
+        if const.pose is not None:  # slot t: frame t's pose (already weighted)
+            var0, L, c0 = const.pose
+            dv = self.pose_prior.encode(p.pose_body) - var0
+            out.append((c0 + (L.mT @ dv[..., None])[..., 0]) * m[..., None].to(pair.dtype))
         add("joint_consistency", (p.joints_p - p.joints_reg) * m[..., None, None].to(pair.dtype), False)
         add("bone_length", losses.bone_length_change(p.joints_reg, SMPL_PARENTS) * pair[..., None], True)
         c22 = p.contacts @ self.contact_expand

@@ -218,7 +218,7 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
     for it in range(int(o["max_iter"])):
         t = time.perf_counter()
         with torch.no_grad():
-            const = problem.gn_constants(v, problem.predict(v, S))
+            const = problem.gn_constants(v, problem.predict(v, S), weights)
 
         def residual_fn(frames: Tensor, glob: Tensor, like=v, const=const) -> tuple[Tensor, Tensor]:
             return problem.residuals(lay.join(frames, glob, like), weights, const)

@@ -178,7 +178,8 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
     Returns:
         ``(variables (detached), log)``; the log's ``history`` has the weighted terms after each
         accepted iteration, ``steps`` the iterations, ``evaluations`` the objective evaluations
-        (gradients included), plus ``lm`` timings (``jacobian_s``, ``solve_s``, ``eval_s``).
+        (gradients included), ``solver`` the Jacobians, rejected steps, final lambda and the
+        seconds in Jacobians, solves and evaluations (``jacobian_s``, ``solve_s``, ``eval_s``).
     Raises:
         FloatingPointError when the initial objective is not finite.
     """
@@ -199,7 +200,7 @@ def run_lm(problem: Any, v0: MotionVars, weights: Mapping[str, float], opt_scale
                 total = weighted_total(terms, weights)
             timing["eval_s"] += time.perf_counter() - t
             return float(total), terms, None
-        leaves, params = v.leaves(opt_scale)
+        leaves, _ = v.leaves(opt_scale)
         terms = problem.evaluate(leaves, S)
         total = weighted_total(terms, weights)
         total.backward()

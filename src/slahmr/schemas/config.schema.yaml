@@ -448,7 +448,9 @@ $defs:
               lbfgs: L-BFGS over the horizon schedule (official); lm: Levenberg-Marquardt over the whole tracks on the
               terms' residuals, the Gauss-Newton matrix block-tridiagonal by frame with the globals eliminated by a Schur
               complement (the default objective only; optim/motion_lm.py, docs/optimisation.md "Stage-3 solver");
-              lm+lbfgs: `lm`, then L-BFGS over the schedule from its result
+              lm+lbfgs: `lm`, then L-BFGS over the schedule from its result. Measured slower and less accurate than
+              lbfgs on bench/optim.py (docs/benchmarks.md, "Stage 3: the banded LM solver"); `mode: fast` changes only
+              the L-BFGS settings
           lm:
             type: object
             default: {}

@@ -87,3 +87,5 @@ def test_fixed_variables_keep_their_values_the_others_reach_the_minimum():
     assert len(params) == len(v0.names()) - 1
     with pytest.raises(ValueError, match="fixed: unknown variable"):
         scaled_leaves(v0, True, {}, ("frame_shape",))
+    with pytest.raises(ValueError, match="needs solver lbfgs"):
+        optimise(prob, v0, w, WHOLE, None, LBFGS, True, fixed=("shape",), solver="lm")

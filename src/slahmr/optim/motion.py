@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import Tensor
@@ -55,6 +55,17 @@ TERMS = (
     "contact_height",
     "continuity",
 )
+
+# the terms with a residual form (MotionScene.residuals)
+GN_TERMS = ("joints2d", "motion_prior", "init_motion_prior", "joint_consistency", "bone_length", "contact_vel", "contact_height", "continuity")
+
+
+class GNConstants(NamedTuple):
+    """What the Gauss-Newton model holds fixed at its point (:meth:`MotionScene.gn_constants`)."""
+
+    joints2d: Tensor  # (B,S,17,2) IRLS factors of the 2D term
+    init_resp: Tensor  # (B,K) the initial-state GMM's responsibilities
+    pose: tuple[Tensor, Tensor, Tensor] | None = None  # a GMM pose prior's EM model per frame: (var0 (B,S,D), L (B,S,D,D), L^-1 g0 (B,S,D))
 
 
 @dataclass
@@ -216,6 +227,104 @@ class MotionScene:
     def evaluate(self, v: MotionVars, H: int) -> dict[str, Tensor]:
         """The terms at ``v`` over the horizon ``H``: what a solver minimises."""
         return self.terms(v, self.predict(v, H))
+
+    # -------------------------------------------------------------- residual form (Gauss-Newton)
+    def gn_constants(self, v: MotionVars, p: Prediction, weights: Mapping[str, float] | None = None) -> GNConstants:
+        """The constants of the Gauss-Newton model at ``p`` (:class:`GNConstants`): the 2D term's
+        IRLS factors ``conf sqrt(2 gmof'(e^2))`` on the masked frames, so that ``joints2d ~ const +
+        0.5 |factor * e|^2`` near ``p`` with the same gradient
+        (:func:`~slahmr.optim.losses.gmof_weight`), and the initial-state GMM's responsibilities
+        (its EM bound ``-log p(x) <= const + sum_k gamma_k 0.5 |y_k|^2``, equal with the same
+        gradient at ``p``); with ``weights``, a GMM pose prior's EM model (:meth:`_pose_model`)."""
+        H = p.H
+        with torch.no_grad():
+            e = self._pixel_error(v, p)
+            conf = self.keypoints[:, :H, :, 2] * p.mask[..., None].to(e.dtype)
+            factors = conf[..., None] * (2.0 * losses.gmof_weight(e, self.sigma)).sqrt()
+            resp = torch.softmax(self.init_gmm.component_log_prob(init_state_features(p.x0)), -1).to(e.dtype)
+            pose = self._pose_model(p, float(weights.get("pose_prior", 0.0))) if weights is not None else None
+        return GNConstants(factors, resp, pose)
+
+    def _pose_model(self, p: Prediction, w: float) -> tuple[Tensor, Tensor, Tensor] | None:
+        """A GMM pose prior (``energy = -2 log p(var) + const`` over whitened variables, the prior's
+        ``white`` mixture) as its EM bound at ``p``'s poses: ``w E ~ const + w sum_k gamma_k |y_k|^2``,
+        Hessian ``H = 2 w sum_k gamma_k U_k U_k^T = L L^T`` and gradient ``g0``, written as the
+        residual ``L^-1 g0 + L^T (var - var0)`` (same gradient and Hessian; :meth:`residuals`).
+        None for another prior or a zero weight."""
+        gmm = getattr(self.pose_prior, "white", None)
+        if not w or gmm is None:
+            return None
+        var0 = self.pose_prior.encode(p.pose_body)  # (B,S,D)
+        dt = torch.float64
+        y = gmm.whitened(var0, dt)  # (B,S,K,D)
+        gamma = torch.softmax(gmm.component_log_prob(var0, dt), -1)  # (B,S,K)
+        U = gmm.prec_chol.to(dt)  # (K,D,D)
+        H = 2.0 * w * torch.einsum("bsk,kij,klj->bsil", gamma, U, U)
+        g0 = 2.0 * w * torch.einsum("bsk,bskj,kij->bsi", gamma, y, U)
+        L = torch.linalg.cholesky(H + 1e-9 * torch.eye(H.shape[-1], dtype=dt))
+        c0 = torch.linalg.solve_triangular(L, g0[..., None], upper=False)[..., 0]
+        return var0.detach(), L.to(var0.dtype), c0.to(var0.dtype)
+
+    def _pixel_error(self, v: MotionVars, p: Prediction) -> Tensor:
+        H = p.H
+        uv = losses.project_world(p.keypoints_w, self.cam_R[:, :H], self.cam_t[:, :H], self.intrins[:, :H], v.log_alpha.exp())
+        return uv - self.keypoints[:, :H, :, :2]
+
+    def residuals(self, v: MotionVars, weights: Mapping[str, float], const: GNConstants) -> tuple[Tensor, Tensor]:
+        """The default objective's terms as residuals over the full horizon, ``w_k term_k ~ 0.5
+        |r_k|^2`` (equal for the sums of squares, the Gauss-Newton model at ``const``'s point,
+        :meth:`gn_constants`, for the others): ``(slots (B,S,m), first (B,m0))``, slot ``t``
+        holding the residuals of frame ``t`` and of the transition ``t-1 -> t`` (so a slot depends
+        on the states of frames ``t-1`` and ``t`` and on the global variables only), ``first``
+        those of each track's first state alone.
+
+        The terms (:data:`GN_TERMS`, those of non-zero weight): ``joints2d`` with the IRLS factors,
+        ``motion_prior``'s quadratic part ``(z - mean) / sigma`` (its ``log sigma`` part is not a
+        square: in the evaluated objective only), the residuals of ``joint_consistency``,
+        ``bone_length``, ``contact_vel`` (``sqrt(c)`` times the displacement) and ``continuity``
+        (:func:`~slahmr.optim.losses.state_differences`), ``contact_height`` as ``sqrt(2 w f)`` of
+        each contact joint's penalty ``f`` from frame 1 on (a rank-one model of a kinked term), and
+        in ``first`` the initial-state GMM's whitened residuals times ``sqrt(gamma_k)``; a GMM
+        ``pose_prior`` through its EM model (``const.pose``, :meth:`_pose_model`). Another pose
+        prior and ``shape_prior`` have no residuals (a solver sees them through the exact gradient).
+        """
+        if not self.states.per_frame:
+            raise ValueError("the residual form needs the default objective (every frame's state a variable)")
+        p = self.predict(v, self.S)
+        B, S, m = p.mask.shape[0], self.S, p.mask
+        pair = (m[:, 1:] & m[:, :-1]).to(p.trans_w.dtype)  # (B,S-1) transition t-1 -> t, slot t
+        out: list[Tensor] = []
+
+        def add(name: str, r: Tensor, transition: bool) -> None:
+            w = float(weights.get(name, 0.0))
+            if w:
+                r = (w**0.5) * r.reshape(B, r.shape[1], -1)
+                out.append(torch.cat([r.new_zeros(B, 1, r.shape[-1]), r], 1) if transition else r)
+
+        add("joints2d", const.joints2d * self._pixel_error(v, p), False)
+        add("motion_prior", (p.latents - p.prior_mean) / p.prior_var.sqrt() * m[:, 1:, None].to(pair.dtype), True)
+        if const.pose is not None:  # slot t: frame t's pose (already weighted)
+            var0, L, c0 = const.pose
+            dv = self.pose_prior.encode(p.pose_body) - var0
+            out.append((c0 + (L.mT @ dv[..., None])[..., 0]) * m[..., None].to(pair.dtype))
+        add("joint_consistency", (p.joints_p - p.joints_reg) * m[..., None, None].to(pair.dtype), False)
+        add("bone_length", losses.bone_length_change(p.joints_reg, SMPL_PARENTS) * pair[..., None], True)
+        c22 = p.contacts @ self.contact_expand
+        root_c = c22[:, 1:].clamp_min(1e-12).sqrt() * pair[..., None]
+        add("contact_vel", root_c[..., None] * (p.joints_p[:, 1:] - p.joints_p[:, :-1]), True)
+        # contact height (not a square): sqrt(2 w f) per contact joint, rank one per joint and frame;
+        # from frame 1 (frame 0's contacts are those of the transition 0 -> 1: not in slot 0)
+        pen = losses.contact_height_penalty(p.joints_p[..., 2], c22, self.contact_threshold)[:, 1:, list(CONTACT_JOINTS)] * pair[..., None]
+        w_h = float(weights.get("contact_height", 0.0))
+        if w_h:
+            out.append(torch.cat([pen.new_zeros(B, 1, pen.shape[-1]), (2.0 * w_h * pen + 1e-12).sqrt()], 1))
+        dm = p.decoded_mask.to(pair.dtype)
+        diffs = [(scale**0.5) * d.reshape(B, S - 1, -1) for scale, d in losses.state_differences(p.decoded, p.decoded_target, self.fps)]
+        add("continuity", torch.cat(diffs, -1) * dm[..., None], True)
+        w0 = float(weights.get("init_motion_prior", 0.0))  # (its max(1, S / H) is 1 over the full horizon)
+        y = self.init_gmm.whitened(init_state_features(p.x0), pair.dtype)  # (B,K,D)
+        first = ((w0 * const.init_resp)[..., None].sqrt() * y).reshape(B, -1) if w0 else pair.new_zeros(B, 0)
+        return (torch.cat(out, -1) if out else pair.new_zeros(B, S, 0)), first
 
 
 def weighted(terms: Mapping[str, Tensor], weights: Mapping[str, float]) -> dict[str, float]:

@@ -7,8 +7,10 @@ gives the horizon ``H``, after it the schedule's bookkeeping (the total minus th
 the official code) decides to advance or stop.
 
 The solver sees the problem only through :class:`Problem`: the track length, the terms of a set
-of variables over a horizon, and the variables' own ``leaves`` / ``detached``. Another solver
-(Gauss-Newton on the terms' residuals, say) can replace :func:`optimise` without touching them.
+of variables over a horizon, and the variables' own ``leaves`` / ``detached``. The other solver,
+Levenberg-Marquardt on the terms' residuals (``solver: lm`` or ``lm+lbfgs``,
+:mod:`~slahmr.optim.motion_lm`), also needs the residual form of the default objective
+(``gn_constants``, ``residuals``, ``predict`` of :class:`~slahmr.optim.motion.MotionScene`).
 
 **Variable scales** (``steps.fit.stage3.variable_scale``): L-BFGS starts every memory from a
 multiple of the identity, so variables of very different curvature (with the default objective
@@ -29,7 +31,10 @@ from torch import Tensor
 
 from .horizon import HorizonSchedule
 from .lbfgs import RunLog, run_lbfgs
+from .motion_lm import run_lm
 from .motion_states import MotionVars
+
+SOLVERS = ("lbfgs", "lm", "lm+lbfgs")
 
 
 class Problem(Protocol):
@@ -92,6 +97,8 @@ def optimise(
     desc: str = "stage 3 (motion prior)",
     variable_scale: Mapping[str, float] | None = None,
     fixed: tuple[str, ...] = (),
+    solver: str = "lbfgs",
+    lm: Mapping[str, Any] | None = None,
 ) -> Solved:
     """Minimise ``sum_k w_k term_k`` from ``v0`` over the horizon schedule.
 
@@ -100,10 +107,38 @@ def optimise(
             schedule's own limit); lbfgs: ``lr``, ``max_iter``, ``history_size``,
             ``tolerance_change``; opt_scale: ``log_alpha`` is a variable; variable_scale:
             ``{variable: scale}`` (:func:`scaled_leaves`; None or empty: none); fixed: variables
-            held at their values in ``v0`` (``steps.fit.stage3.fixed``).
+            held at their values in ``v0`` (``steps.fit.stage3.fixed``; L-BFGS only); solver: ``lbfgs``
+            (the schedule), ``lm`` (:func:`~slahmr.optim.motion_lm.run_lm` over the whole tracks,
+            the schedule unused) or ``lm+lbfgs`` (``lm``, then the schedule from its result); lm:
+            ``steps.fit.stage3.lm``.
     Raises:
-        FloatingPointError when the initial loss is not finite.
+        FloatingPointError when the initial loss is not finite; ValueError for another solver.
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"stage-3 solver must be one of {SOLVERS}, got {solver!r}")
+    if solver.startswith("lm"):
+        if fixed:
+            raise ValueError(f"stage-3 solver {solver!r} optimises every variable; `fixed` ({list(fixed)}) needs solver lbfgs")
+        v_lm, run_1 = run_lm(problem, v0, weights, opt_scale, lm or {}, desc=f"{desc}, LM")
+        if solver == "lm":
+            return Solved(v_lm, run_1, [problem.S] * (run_1.steps + 1), [])
+        out = _optimise_lbfgs(problem, v_lm, weights, schedule, max_steps, lbfgs, opt_scale, desc, variable_scale, fixed)
+        run_2 = out.run
+        merged = RunLog(
+            steps=run_1.steps + run_2.steps, evaluations=run_1.evaluations + run_2.evaluations, diverged=run_2.diverged,
+            diverged_step=run_2.diverged_step + run_1.steps if run_2.diverged else -1, converged=run_2.converged,
+            wall_time_s=run_1.wall_time_s + run_2.wall_time_s, solver={**run_1.solver, "lbfgs_steps": run_2.steps, "lbfgs_evaluations": run_2.evaluations},
+            history={k: run_1.history.get(k, []) + run_2.history.get(k, [])[1:] for k in run_2.history},
+        )
+        return Solved(out.vars, merged, [problem.S] * run_1.steps + out.horizons, out.schedule_log)
+    return _optimise_lbfgs(problem, v0, weights, schedule, max_steps, lbfgs, opt_scale, desc, variable_scale, fixed)
+
+
+def _optimise_lbfgs(
+    problem: Problem, v0: MotionVars, weights: Mapping[str, float], schedule: Mapping[str, Any], max_steps: int | None,
+    lbfgs: Mapping[str, Any], opt_scale: bool, desc: str, variable_scale: Mapping[str, float] | None, fixed: tuple[str, ...] = (),
+) -> Solved:
+    """L-BFGS over the horizon schedule (:func:`optimise` with ``solver = "lbfgs"``)."""
     variables, params = scaled_leaves(v0, opt_scale, variable_scale or {}, tuple(fixed))
     sched = HorizonSchedule.from_config(problem.S, schedule)
     n_steps = sched.num_steps if max_steps is None else min(sched.num_steps, int(max_steps))

@@ -3,7 +3,8 @@
 :func:`fit_stage3` starts from stage 2's per-frame world trajectory, fits the initial floor(s) to
 its feet (:func:`~slahmr.optim.floor.initial_floors`), builds the problem
 (:class:`~slahmr.optim.motion.MotionScene` and its variables at stage 2's trajectory), runs the
-solver (:func:`~slahmr.optim.motion_solver.optimise`: L-BFGS over the chunked horizon) and
+solver (:func:`~slahmr.optim.motion_solver.optimise`, ``steps.fit.stage3.solver``: L-BFGS over
+the chunked horizon, or Levenberg-Marquardt, :mod:`~slahmr.optim.motion_lm`) and
 evaluates the result over each whole track, scattered back into the chunk's frames.
 
 Failure handling: a non-finite loss or parameter during the loop restores the last good step
@@ -253,6 +254,7 @@ def fit_stage3(
         v, run, horizons, slog = optimise(
             scene, v0, weights, cfg["schedule"], cfg.get("max_steps"), lb, opt_scale, variable_scale=cfg.get("variable_scale"),
             fixed=tuple(cfg.get("fixed", ())),
+            solver=cfg.get("solver", "lbfgs"), lm=cfg.get("lm"),
         )
         if run.diverged:
             flags.append(f"diverged at step {run.diverged_step}; kept the last good step")

@@ -1,7 +1,8 @@
 """Accuracy beyond the demo: fresh synthetic sequences through the whole pipeline.
 
     python bench/accuracy.py --sequences 10 --seed 1 [--frames 100] [--truth skeleton|body] [--work /tmp/acc1]
-        [--fit '{"objective": "official"}'] [--ground cameras|oracle [--from-stage 2]] [--dry-run]
+        [--fit '{"objective": "official"}'] [--priors '{"motion": "prior/motion_prior.pt"}']
+        [--ground cameras|oracle [--from-stage 2]] [--dry-run]
 
 Draws ``--sequences`` new synthetic sequences (``slahmr.synth``) from ``--seed``: camera types
 cycled through every built-in trajectory in a seeded order (walk, follow, pan, handheld_pan, orbit,
@@ -28,7 +29,9 @@ same settings as ``config.yaml``) and prints
 * the wall time.
 
 ``--fit`` merges settings over ``steps.fit`` (e.g. ``{"objective": "official"}`` for the paper's
-objective); snakemake reruns only the steps whose settings changed. ``--ground oracle`` is a
+objective); ``--priors`` sets the ``priors`` section (``motion``, ``init_gmm``, ``pose``: paths of
+files written by ``slahmr train-prior``, to compare a retrained prior with the shipped one on the
+same sequences). Snakemake reruns only the steps whose settings changed. ``--ground oracle`` is a
 **benchmark-only ORACLE**: the true floor mapped into each chunk's SfM world
 (``bench/oracle_ground.py``) is given to the fits in place of the cameras step's ground; snakemake
 runs the steps before stage ``--from-stage``, the stages from it on, the evaluation and the report
@@ -76,7 +79,7 @@ def draw_specs(n: int, seed: int, frames: int, truth: str = "body") -> list[Sequ
     return specs
 
 
-def write_config(specs: list[SequenceSpec], work: Path, dataset: str, fit: dict | None = None) -> Path:
+def write_config(specs: list[SequenceSpec], work: Path, dataset: str, fit: dict | None = None, priors: dict | None = None) -> Path:
     cfg = {
         "work_dir": str(work / "work"),
         "results_dir": str(work / "results"),
@@ -85,6 +88,8 @@ def write_config(specs: list[SequenceSpec], work: Path, dataset: str, fit: dict 
     }
     if fit:
         cfg["steps"] = {"fit": fit}
+    if priors:
+        cfg["priors"] = priors
     path = work / "config.yaml"
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     return path
@@ -130,7 +135,7 @@ def _fit_chunk(job: tuple) -> str:
 
     from slahmr.optim.fit import load_models, load_motion_models, run_fit
 
-    seq_dir, chunk_dir, synth_dir, stages, fit, seed = job
+    seq_dir, chunk_dir, synth_dir, stages, fit, priors, seed = job
     global _MODELS
     if "_MODELS" not in globals():
         import torch
@@ -138,7 +143,7 @@ def _fit_chunk(job: tuple) -> str:
         from slahmr.config import step_params
 
         dtype = getattr(torch, step_params("fit", fit)["dtype"])
-        _MODELS = (*load_models(None, None, dtype), *load_motion_models(None, dtype)[:2])
+        _MODELS = (*load_models(None, priors, dtype), *load_motion_models(priors, dtype)[:2])
     ground = oracle_ground(chunk_dir, synth_dir)
     f = {k: seq_dir / f"{k}.h5" for k in ("frames", "tracks", "keypoints")}
     for st in stages:
@@ -166,7 +171,7 @@ def oracle_fits(work: Path, cfg_path: Path, from_stage: int, cores: int, last_st
     for c in chunks:
         for k in range(from_stage, 4):
             (c / f"stage{k}.h5").unlink(missing_ok=True)
-    jobs = [(c.parent, c, Path(ds["root"]) / c.parent.name, list(range(from_stage, last_stage + 1)), fit, int(cfg.get("seed", 0))) for c in chunks]
+    jobs = [(c.parent, c, Path(ds["root"]) / c.parent.name, list(range(from_stage, last_stage + 1)), fit, cfg.get("priors"), int(cfg.get("seed", 0))) for c in chunks]
     with get_context("spawn").Pool(max(1, cores)) as pool:
         for msg in pool.imap_unordered(_fit_chunk, jobs):
             print(msg, flush=True)
@@ -200,6 +205,7 @@ def main() -> int:
     ap.add_argument("--truth", choices=("body", "skeleton"), default="skeleton",
                     help="ground truth of the sequences (docs/synth.md): skeleton (default: independent of the fits' body model) or body (the fits' own model, the figures before issue 19)")
     ap.add_argument("--fit", default=None, help="JSON merged over steps.fit (e.g. '{\"objective\": \"official\"}')")
+    ap.add_argument("--priors", default=None, help="JSON for the priors section (e.g. '{\"motion\": \"/tmp/p/motion_prior.pt\"}', docs/priors.md)")
     ap.add_argument("--ground", choices=("cameras", "oracle"), default="cameras",
                     help="cameras: the cameras step's ground (the pipeline); oracle: the true floor (benchmark only)")
     ap.add_argument("--from-stage", type=int, choices=(1, 2, 3), default=2, help="--ground oracle: the first stage run with it")
@@ -213,7 +219,7 @@ def main() -> int:
     specs = draw_specs(args.sequences, args.seed, args.frames, args.truth)
     for s in specs:
         print(f"seq={s.name} camera={s.camera} people={s.people} layout={s.layout} frames={s.frames} seed={s.seed} truth={s.truth}")
-    cfg = write_config(specs, work, dataset, json.loads(args.fit) if args.fit else None)
+    cfg = write_config(specs, work, dataset, json.loads(args.fit) if args.fit else None, json.loads(args.priors) if args.priors else None)
     cmd = [sys.executable, "-m", "snakemake", "--cores", str(args.cores), "--keep-going", "--rerun-incomplete",
            "--configfile", str(cfg)] + (["-n"] if args.dry_run else [])
     if args.ground == "oracle":

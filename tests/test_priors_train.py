@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 
@@ -96,10 +97,13 @@ def clips(store):
 
 def test_split_rule_holds_out_whole_clips():
     names = ["dataset-1_walk_happy_001", "dataset-1_walk_sad_001", "dataset-1_run_happy_001", "dataset-2_walk-turn-left_normal_006",
-             "dataset-2_walk-turn-left_normal_005", "01_01", "131_01"]  # fmt: skip
+             "dataset-2_walk-turn-left_normal_005", "dataset-2_run_elderly_006", "dataset-2_run_elderly_016",
+             "dataset-2_wave-left-hand_normal_006", "dataset-2_wave-left-hand_normal_060", "01_01", "131_01"]  # fmt: skip
     train, val = split_clips(names, DEFAULT_VALIDATION)
-    assert val == ["dataset-1_walk_happy_001", "dataset-1_run_happy_001", "dataset-2_walk-turn-left_normal_006", "131_01"]
-    assert train == ["dataset-1_walk_sad_001", "dataset-2_walk-turn-left_normal_005", "01_01"]
+    assert val == ["dataset-1_walk_happy_001", "dataset-1_run_happy_001", "dataset-2_walk-turn-left_normal_006", "dataset-2_run_elderly_006",
+                   "dataset-2_wave-left-hand_normal_006", "131_01"]  # fmt: skip
+    assert train == ["dataset-1_walk_sad_001", "dataset-2_walk-turn-left_normal_005", "dataset-2_run_elderly_016",
+                     "dataset-2_wave-left-hand_normal_060", "01_01"]  # fmt: skip
     assert list(step_params("train_prior")["validation"]) == list(DEFAULT_VALIDATION)
     with pytest.raises(InputError, match="leaves 0 training"):
         split_clips(["a", "b"], ["*"])
@@ -279,6 +283,17 @@ def test_shipped_priors_load_with_their_records():
     assert "CC BY-NC 4.0" in text and "mocap.cs.cmu.edu" in text
     readme = (SHIPPED / "README.md").read_text()
     assert all(n in readme for n in val) and rec["training_command"] in readme
+
+
+@pytest.mark.skipif(not (SHIPPED / "training.json").exists(), reason="open priors not trained yet")
+def test_the_synthetic_truth_animates_clips_the_shipped_prior_never_trained_on():
+    from slahmr.synth.people import load_clips
+    from slahmr.synth.skeleton import load_skeletons
+
+    split = json.loads((SHIPPED / "training.json").read_text())["split"]
+    used = set(load_clips()) | set(load_skeletons().clips)  # the demo's clips and the independent truth's skeletons
+    assert len(used) == 17 and used.isdisjoint(split["train"])
+    assert all(any(fnmatch.fnmatchcase(n, p) for p in split["rule"]) for n in used)
 
 
 def test_standardized_training_folds_into_the_plain_model(clips):

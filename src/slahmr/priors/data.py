@@ -9,9 +9,10 @@ the 9 HuMoR contact joints and the body model's rest joints (for the body-model 
 its name matches one of the ``validation`` glob patterns (``fnmatch``, case-sensitive), every
 other clip trains. The default rule (``DEFAULT_VALIDATION``) holds out, of the Bandai-Namco
 dataset 1, the style ``happy`` of every content label; of dataset 2, clip ``006`` of every
-content (walk, walk-turn-left, walk-turn-right, run); of CMU, ``131_01`` (a walk with start and
-stop). The synthetic demo animates its people with validation clips only, so that the prior is
-never evaluated on its own training data.
+content and style (walk, walk-turn-left, walk-turn-right, run in 7 styles, the hand actions); of
+CMU, ``131_01`` (a walk with start and stop). The synthetic demo and the independent ground truth
+(``assets/synth/clips.h5``, ``skeletons.h5``) animate their people with validation clips only, so
+that the prior is never evaluated on its own training data.
 """
 
 from __future__ import annotations

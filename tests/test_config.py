@@ -116,3 +116,13 @@ def test_step_params_and_params_argument(tmp_path):
     assert step_params("fit", parse_params_arg(str(j)))["lbfgs"]["tolerance_change"] == 1e-09
     with pytest.raises(ConfigError, match="unknown step"):
         step_params("nope")
+
+
+def test_an_exponent_read_as_text_by_yaml_1_1_gets_a_hint():
+    # Snakemake loads config.yaml with PyYAML's YAML 1.1 rules: `1e-9` arrives as the string '1e-9'
+    assert yaml.safe_load("x: 1e-9")["x"] == "1e-9" and yaml.safe_load("x: 1.0e-9")["x"] == 1e-9
+    with pytest.raises(ConfigError, match=r"write it with a dot, e.g. 1.0e-09"):
+        step_params("fit", {"lbfgs": {"tolerance_change": "1e-9"}})
+    with pytest.raises(ConfigError) as e:
+        step_params("fit", {"lbfgs": {"tolerance_change": "small"}})
+    assert "with a dot" not in str(e.value)

@@ -126,6 +126,13 @@ def _describe(e: jsonschema.ValidationError) -> str:
         m = difflib.get_close_matches(e.instance, [str(x) for x in e.validator_value], 1)
         return f"{e.instance!r} is not one of {list(e.validator_value)}" + (f"; did you mean {m[0]!r}?" if m else "")
     text = e.message if len(e.message) <= 300 else e.message[:300] + " ..."
+    if e.validator == "type" and isinstance(e.instance, str) and "number" in str(e.validator_value):
+        try:
+            float(e.instance)
+        except ValueError:
+            pass
+        else:  # Snakemake reads config.yaml as YAML 1.1, where 1e-9 is text (our own readers: load_yaml_text)
+            text += f"; YAML 1.1 reads {e.instance!r} as text: write it with a dot, e.g. {float(e.instance):.1e}"
     return text
 
 

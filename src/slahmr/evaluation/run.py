@@ -132,6 +132,30 @@ class GenderedSMPL:
         return self._run(smpl, "h36m_joints")
 
 
+def truth_and_keypoints(
+    dataset_spec: Mapping[str, Any], seq: str, frames_art, fi: np.ndarray, protocol: str, p: Mapping[str, Any],
+    body_p: Mapping[str, Any], keypoints: str | Path, ids: list[str], what: str,
+) -> tuple[GroundTruth, np.ndarray]:
+    """The sequence's ground truth on the evaluated frames ``fi`` (indices into ``frames_art``) and
+    the predicted tracks' keypoints (len(ids), len(fi), 17, 3) from ``keypoints.h5``.
+
+    Raises InputError when the dataset has no ground truth for ``seq`` or a track ``ids`` (the
+    ``what`` tracks: fitted, stitched) has no keypoints.
+    """
+    adapter = get_adapter(dataset_spec)
+    gt_seq = adapter.ground_truth(adapter.sequence(seq))
+    if gt_seq is None:
+        raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
+    smpl = GenderedSMPL(p["gt_smpl_models"], body_p["h36m_regressor"]) if gt_seq.smpl is not None else None
+    gt = chunk_ground_truth(gt_seq, frames_art, fi, protocol, smpl)
+    kps = artifacts.read(keypoints, "keypoints")
+    rows = {str(t): i for i, t in enumerate(kps["track_ids"])}
+    missing = [t for t in ids if t not in rows]
+    if missing:
+        raise InputError(f"{keypoints}: no keypoints for the {what} tracks {missing}")
+    return gt, np.asarray(kps["keypoints"])[[rows[t] for t in ids]][:, fi]
+
+
 def evaluate_files(
     *,
     dataset_spec: Mapping[str, Any],
@@ -154,18 +178,7 @@ def evaluate_files(
     arts = read_stages(stages)
     fr = artifacts.read(frames, "frames")
     phases, ids, fi = phase_predictions(arts, protocol, body)
-    adapter = get_adapter(dataset_spec)
-    gt_seq = adapter.ground_truth(adapter.sequence(seq))
-    if gt_seq is None:
-        raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
-    smpl = GenderedSMPL(p["gt_smpl_models"], body_p["h36m_regressor"]) if gt_seq.smpl is not None else None
-    gt = chunk_ground_truth(gt_seq, fr, fi, protocol, smpl)
-    kps = artifacts.read(keypoints, "keypoints")
-    rows = {str(t): i for i, t in enumerate(kps["track_ids"])}
-    missing = [t for t in ids if t not in rows]
-    if missing:
-        raise InputError(f"{keypoints}: no keypoints for the fitted tracks {missing}")
-    pkp = np.asarray(kps["keypoints"])[[rows[t] for t in ids]][:, fi]
+    gt, pkp = truth_and_keypoints(dataset_spec, seq, fr, fi, protocol, p, body_p, keypoints, ids, "fitted")
     det = np.asarray(arts["stage1"]["vis"]) == 1
     ev = evaluate_chunk(
         phases, gt, pkp, dataset=dataset_spec["name"], seq=seq, chunk=chunk, fps=float(fr.attrs["fps"]),

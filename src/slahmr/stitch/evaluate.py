@@ -22,7 +22,7 @@ from ..evaluation.evaluate import (
 )
 from ..evaluation.joints import eval14_from_smpl22, resolve_protocol
 from ..evaluation.phases import read_phase
-from ..evaluation.run import GenderedSMPL, add_ground_truth_arguments, chunk_ground_truth
+from ..evaluation.run import add_ground_truth_arguments, truth_and_keypoints
 from ..evaluation.tables import STITCHED
 from .export import stitched_phase
 
@@ -32,8 +32,6 @@ def evaluate_stitched(stitch: str | Path, frames: str | Path, keypoints: str | P
     """Evaluate ``stitch.h5`` against the sequence's ground truth (chunk name ``stitched``). The
     ``smpl22-eval14`` joints only (the h36m14 protocol would recompute joints from the blended
     parameters)."""
-    from ..datasets import get_adapter
-
     p = step_params("evaluate", params)
     body_p = section_params("body", body_cfg or {})
     protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
@@ -42,19 +40,8 @@ def evaluate_stitched(stitch: str | Path, frames: str | Path, keypoints: str | P
     art = artifacts.read(stitch, "stitch")
     fr = artifacts.read(frames, "frames")
     d = read_phase(art, stitched_phase(str(art.attrs["stage"])))
-    adapter = get_adapter(dataset_spec)
-    gt_seq = adapter.ground_truth(adapter.sequence(seq))
-    if gt_seq is None:
-        raise InputError(f"dataset {dataset_spec['name']!r}, sequence {seq!r}: no ground truth to evaluate against")
-    fi = np.asarray(art["frame_index"])
-    smpl = GenderedSMPL(p["gt_smpl_models"], body_p["h36m_regressor"]) if gt_seq.smpl is not None else None
-    gt = chunk_ground_truth(gt_seq, fr, fi, protocol, smpl)
     ids = [str(x) for x in art["track_ids"]]
-    kps = artifacts.read(keypoints, "keypoints")
-    rows = {str(t): i for i, t in enumerate(kps["track_ids"])}
-    if any(t not in rows for t in ids):
-        raise InputError(f"{keypoints}: no keypoints for the stitched tracks {[t for t in ids if t not in rows]}")
-    pkp = np.asarray(kps["keypoints"])[[rows[t] for t in ids]][:, fi]
+    gt, pkp = truth_and_keypoints(dataset_spec, seq, fr, np.asarray(art["frame_index"]), protocol, p, body_p, keypoints, ids, "stitched")
     pred = PhasePrediction(eval14_from_smpl22(d.joints), d.track_mask, d.cam_R, d.cam_t, d.alpha, d.fallbacks, stature=d.stature)
     return evaluate_chunk(
         {d.phase.name: pred}, gt, pkp, dataset=dataset_spec["name"], seq=seq, chunk=STITCHED, fps=float(fr.attrs["fps"]),

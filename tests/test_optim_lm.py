@@ -1,6 +1,6 @@
 """slahmr.optim.motion_lm and the residual form of stage 3's default objective: the residuals are
 the terms' own, the coloured forward-mode Jacobian is the dense one, and Levenberg-Marquardt
-reaches the minimum L-BFGS reaches (toy body, tiny HuMoR, float64)."""
+and L-BFGS agree on the minimum of the squares (toy body, tiny HuMoR, float64)."""
 
 import pytest
 import torch
@@ -151,6 +151,54 @@ def test_lm_goes_below_lbfgs_with_its_budget_deterministically(problem):
     again = [optimise(scene, v0, w, {}, None, {}, True, solver="lm", lm={**opts, "max_iter": 2}).vars for _ in range(2)]
     for k in v0.names():
         assert torch.equal(getattr(again[0], k), getattr(again[1], k)), k
+
+
+SQUARES = {"pose_prior": 0.0, "shape_prior": 0.0, "motion_prior": 0.0, "contact_height": 0.0, "init_motion_prior": 0.0}
+
+
+def test_lm_and_lbfgs_agree_on_the_minimum_of_the_squares():
+    """The same minimum within tolerance, on a sum of squares (every term with a residual form and
+    no prior: the Gauss-Newton model is the objective's own), one track of 4 frames.
+
+    LM runs until no damped step lowers the objective; L-BFGS started there finds no lower value
+    (the point is a minimum of the objective L-BFGS minimises, not only a fixed point of LM's
+    model), and the two solvers' world joints there are one and the same. From stage 2's
+    trajectory, L-BFGS with 5x LM's evaluations is still above it (the toy has several minima:
+    LM started from where L-BFGS stops goes down into another one, so the comparison is at LM's
+    point; docs/benchmarks.md, "Stage 3: the banded LM solver")."""
+    chunk, _, body, prior, s2, p = stage2_start(B=1, T=4)
+    cfg = p["stage3"]
+    floors, index, _ = stage3_floors(chunk, world_joints(body, s2), s2, cfg["floor"], StageGround())
+    scene = MotionScene(chunk, body, prior, small_motion(), tiny_init_gmm(), index, objective="default")
+    v0 = scene.init_vars(s2.trans, s2.root_orient, s2.pose_z, s2.pose_body, s2.shape, s2.log_alpha, floors)
+    w = {**{k: float(x) for k, x in cfg["weights"].items()}, **SQUARES}
+
+    def total(v):
+        with torch.no_grad():
+            return float(weighted_total(scene.evaluate(v, scene.S), w))
+
+    lm = optimise(scene, v0, w, {}, None, {}, True, solver="lm", lm={**LM, "max_iter": 100, "tolerance": 0.0, "probes": 1000})
+    assert lm.run.solver["lambda"] > LM["max_lambda"]  # it stopped because no damped step descends
+    f_lm = total(lm.vars)
+    assert f_lm < 0.1 * lm.run.history["total"][0]
+
+    def whole(steps):
+        return {"chunk_size": None, "init_steps": steps, "chunk_steps": steps, "max_chunk_steps": steps, "min_chunk_steps": steps,
+                "small_change": 0.0, "neg_change": -1e30}
+
+    lb = {"lr": 1.0, "max_iter": 100, "history_size": 100, "tolerance_change": 1e-15}
+    polish = optimise(scene, lm.vars, w, whole(10), 10, lb, True)
+    f_polish = total(polish.vars)
+    assert f_polish == pytest.approx(f_lm, rel=1e-9, abs=0.0), (f_lm, f_polish)
+    with torch.no_grad():
+        j_lm = scene.predict(lm.vars, scene.S).joints_w
+        j_polish = scene.predict(polish.vars, scene.S).joints_w
+    torch.testing.assert_close(j_polish, j_lm, rtol=0.0, atol=1e-6)  # metres
+
+    budget = 5 * lm.run.evaluations
+    ref = optimise(scene, v0, w, whole(budget // 100), budget // 100, lb, True)
+    assert ref.run.evaluations <= budget + 100
+    assert total(ref.vars) > f_lm
 
 
 def test_lm_then_lbfgs_and_the_solver_key(problem):

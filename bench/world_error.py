@@ -1,0 +1,145 @@
+"""Where the world error comes from: W-MPJPE and WA-MPJPE of an accuracy run taken apart.
+
+    PYTHONPATH=src python bench/world_error.py /tmp/slahmr-accuracy-2 [--phases "stage 2,stage 3"] [--csv out.csv]
+
+Reads a ``bench/accuracy.py`` work folder (its ``config.yaml``, the stage artifacts and each
+chunk's ``evaluate.h5`` for the track-to-person match) and recomputes, per sequence and phase, on
+the same 14 evaluation joints and frames as the report:
+
+- ``w``: W-MPJPE as reported (one similarity fitted on the first 2 evaluated frames of the first
+  track, applied to everything; SLAHMR's ``fa_jmse``), and ``w10`` with 10 frames;
+- ``w_rs``: the same but with WA's rotation and scale and only the translation taken from the
+  first 2 frames: what W would be if the first frames fixed the origin only. ``W - w_rs`` is the
+  part of W that the 2-frame fit's rotation and scale add (``rot_deg``: the angle between the
+  2-frame rotation and WA's; ``scale_ratio``: their scales' ratio);
+- ``orient_first_deg`` / ``orient_deg``: after WA's alignment, the angle of each frame's body
+  orientation error (a rotation fitted to its 14 joints), on the 2 frames that W aligns on and on
+  all frames;
+- ``wa``: WA-MPJPE, split into ``wa_root`` (mean pelvis distance after WA's alignment: the
+  trajectories) and ``wa_local`` (the error left with every frame's pelvis moved onto the
+  truth's: orientation and pose);
+- ``drift_mm_per_s``: the slope of the W error over time on the first track (how fast the
+  2-frame alignment's error grows).
+
+The last lines are the means over the sequences (``mean_<column>=``). Nothing is written except
+``--csv``. It does not run any fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from slahmr import artifacts
+from slahmr.config import read_yaml, section_params, step_params
+from slahmr.evaluation.joints import resolve_protocol
+from slahmr.evaluation.metrics import align_first, align_global, flatten_matched, joint_errors
+from slahmr.evaluation.phases import read_stages
+from slahmr.evaluation.run import phase_predictions, truth_and_keypoints
+from slahmr.geometry.alignment import apply_similarity, umeyama
+
+ROOT = (2, 3)  # the hips of the 14 evaluation joints: the pelvis is their midpoint
+
+
+def angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
+
+
+def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float) -> dict[str, float]:
+    """The columns of the module docs for one phase's flattened pairs (NxJx3, metres)."""
+    s2, R2, _ = umeyama(pred[:2].reshape(-1, 3), gt[:2].reshape(-1, 3))
+    aligned, (sg, Rg, _) = align_global(pred, gt)
+    # WA's rotation and scale, the translation that puts the first 2 frames' centroid on the truth's
+    c_p, c_g = pred[:2].reshape(-1, 3).mean(0), gt[:2].reshape(-1, 3).mean(0)
+    t_rs = c_g - sg * Rg @ c_p
+    w_rs = joint_errors(apply_similarity(sg, Rg, t_rs, pred.reshape(-1, 3)).reshape(pred.shape), gt)
+    e_w = joint_errors(align_first(pred, gt, 2), gt)
+    root_p, root_g = aligned[:, ROOT].mean(1), gt[:, ROOT].mean(1)
+    local = aligned - root_p[:, None] + root_g[:, None]
+    _, Rf, _ = umeyama(aligned, gt, with_scale=False)  # per frame: the body's orientation error left after WA
+    rot_f = np.degrees(np.arccos(np.clip((np.trace(Rf, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
+    first = track == track[0]
+    tt = frame[first] / fps
+    slope = float(np.polyfit(tt, e_w[first], 1)[0]) if first.sum() > 2 else float("nan")
+    return {
+        "w": 1000 * e_w.mean(),
+        "w10": 1000 * joint_errors(align_first(pred, gt, 10), gt).mean() if len(pred) >= 10 else float("nan"),
+        "w_rs": 1000 * w_rs.mean(),
+        "rot_deg": angle_deg(R2, Rg),
+        "scale_ratio": float(s2 / sg),
+        "orient_first_deg": float(rot_f[:2].mean()),
+        "orient_deg": float(rot_f.mean()),
+        "wa": 1000 * joint_errors(aligned, gt).mean(),
+        "wa_root": 1000 * np.linalg.norm(root_p - root_g, axis=-1).mean(),
+        "wa_local": 1000 * joint_errors(local, gt).mean(),
+        "drift_mm_per_s": 1000 * slope,
+        "frames": len(pred),
+    }
+
+
+def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict) -> list[dict]:
+    d = Path(work) / spec["name"] / seq
+    rows = []
+    for chunk_dir in sorted(d.glob("shot-*")) + sorted(d.glob("[0-9]*-[0-9]*")):
+        ev_path = chunk_dir / "evaluate.h5"
+        if not ev_path.exists():
+            continue
+        p = step_params("evaluate", (cfg.get("steps") or {}).get("evaluate") or {})
+        body_p = section_params("body", cfg.get("body") or {})
+        protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
+        stages = read_stages({k: chunk_dir / f"{k}.h5" if (chunk_dir / f"{k}.h5").exists() else None for k in ("stage1", "stage2", "stage3")})
+        preds, ids, fi = phase_predictions(stages, protocol)
+        fr = artifacts.read(d / "frames.h5", "frames")
+        gt, _ = truth_and_keypoints(spec, seq, fr, fi, protocol, p, body_p, d / "keypoints.h5", ids, "fitted")
+        ev = artifacts.read(ev_path, "evaluate")
+        match = np.asarray(ev["match"])
+        fps = float(fr.attrs["fps"])
+        for name in phases:
+            ph = preds.get(name)
+            if ph is None or ph.failed:
+                continue
+            pj = np.asarray(ph.joints, np.float64)
+            pm = np.asarray(ph.track_mask, bool) & np.isfinite(pj).all((-1, -2))
+            gv = np.zeros_like(pm)
+            b, t = np.nonzero(match >= 0)
+            gv[b, t] = gt.valid[match[b, t], t]
+            flat = flatten_matched(pj, gt.joints, match, gv & pm)
+            if flat.n < 10:
+                continue
+            rows.append({"seq": seq, "chunk": chunk_dir.name, "phase": name,
+                         **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps)})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("work", type=Path, help="a bench/accuracy.py work folder (holds config.yaml)")
+    ap.add_argument("--phases", default="stage 2 (w/o last stage),stage 3 (full system)", help="comma-separated phase names of the report")
+    ap.add_argument("--csv", type=Path, default=None)
+    args = ap.parse_args()
+    cfg = read_yaml(args.work / "config.yaml", "the accuracy run's config")
+    phases = [s.strip() for s in args.phases.split(",") if s.strip()]
+    rows = []
+    for spec in cfg["datasets"]:
+        for s in spec["options"]["specs"]:
+            rows += sequence_rows(Path(cfg["work_dir"]), spec, s["name"], phases, cfg)
+    if not rows:
+        raise SystemExit(f"{args.work}: no evaluated chunk found")
+    df = pd.DataFrame(rows)
+    with pd.option_context("display.width", 200, "display.max_columns", 20, "display.float_format", "{:.1f}".format):
+        print(df.to_string(index=False))
+        last = df[df.phase == phases[-1]]
+        print(f"\nmeans over {len(last)} chunks, {phases[-1]}:")
+        for k in ("w", "w10", "w_rs", "rot_deg", "scale_ratio", "orient_first_deg", "orient_deg", "wa", "wa_root", "wa_local", "drift_mm_per_s"):
+            print(f"mean_{k}={last[k].mean():.3f}")
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+
+
+if __name__ == "__main__":
+    main()

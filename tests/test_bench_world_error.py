@@ -1,0 +1,48 @@
+"""bench/world_error.py's decomposition on constructed predictions with known answers."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import world_error  # noqa: E402
+
+
+def walker(T=60, seed=0):
+    """A 14-joint body walking 1 m/s along x for T frames at 30 fps (NxJx3, track-major, one track)."""
+    g = np.random.default_rng(seed)
+    body = g.normal(scale=0.25, size=(14, 3))
+    t = np.arange(T) / 30.0
+    return body[None] + np.stack([t, 0 * t, 0 * t], -1)[:, None], np.zeros(T, int), np.arange(T)
+
+
+def test_a_similarity_of_the_truth_has_no_error():
+    gt, track, frame = walker()
+    R = Rotation.from_euler("z", 40, degrees=True).as_matrix()
+    pred = 0.7 * gt @ R.T + np.array([3.0, -1.0, 0.5])
+    d = world_error.decompose(pred, gt, track, frame, 30.0)
+    for k in ("w", "w10", "w_rs", "wa", "wa_root", "wa_local", "rot_deg", "orient_first_deg", "orient_deg"):
+        assert d[k] == pytest.approx(0.0, abs=1e-6), k
+    assert d["scale_ratio"] == pytest.approx(1.0)
+
+
+def test_a_turned_first_pose_shows_in_w_and_not_in_w_rs():
+    """The first two frames' body turned by 10 degrees about its centre, the rest exact: W's
+    2-frame fit takes the turn and spreads it over the whole walk (error growing with the distance:
+    drift), WA's rotation does not, so ``w_rs`` stays small and ``rot_deg`` is about the turn."""
+    gt, track, frame = walker(T=90)
+    pred = gt.copy()
+    R = Rotation.from_euler("z", 10, degrees=True).as_matrix()
+    c = gt[:2].reshape(-1, 3).mean(0)
+    pred[:2] = (gt[:2] - c) @ R.T + c
+    d = world_error.decompose(pred, gt, track, frame, 30.0)
+    assert d["rot_deg"] == pytest.approx(10.0, abs=0.5)
+    assert d["orient_first_deg"] == pytest.approx(10.0, abs=0.5) and d["orient_deg"] < 0.5
+    assert d["w"] > 10 * d["w_rs"] and d["w"] > 150.0  # mm: 10 degrees over a 3 m walk
+    assert d["drift_mm_per_s"] > 100.0
+    assert d["wa"] < 10.0

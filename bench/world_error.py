@@ -19,7 +19,11 @@ the same 14 evaluation joints and frames as the report:
   trajectories) and ``wa_local`` (the error left with every frame's pelvis moved onto the
   truth's: orientation and pose);
 - ``drift_mm_per_s``: the slope of the W error over time on the first track (how fast the
-  2-frame alignment's error grows).
+  2-frame alignment's error grows);
+- ``acc``: SLAHMR's ``acc_norm`` as the report's Acc (mm/frame², differenced over the flattened
+  list as the official code does: across track boundaries, gaps and the association's identity
+  switches), ``acc_consecutive`` the same at the triplets of three consecutive frames of one
+  (track, person) pair only, and ``acc_broken_pct`` the share of triplets that are not.
 
 The last lines are the means over the sequences (``mean_<column>=``). Nothing is written except
 ``--csv``. It does not run any fit.
@@ -37,7 +41,7 @@ import pandas as pd
 from slahmr import artifacts
 from slahmr.config import read_yaml, section_params, step_params
 from slahmr.evaluation.joints import resolve_protocol
-from slahmr.evaluation.metrics import align_first, align_global, flatten_matched, joint_errors
+from slahmr.evaluation.metrics import align_first, align_global, consecutive_triplets, flatten_matched, joint_errors
 from slahmr.evaluation.phases import read_stages
 from slahmr.evaluation.run import phase_predictions, truth_and_keypoints
 from slahmr.geometry.alignment import apply_similarity, umeyama
@@ -50,7 +54,17 @@ def angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
 
 
-def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float) -> dict[str, float]:
+def acc_norm_at(pred: np.ndarray, gt: np.ndarray, centres: np.ndarray) -> float:
+    """SLAHMR's ``acc_norm`` (mm/frame², the report's Acc) at the given triplet centres only."""
+    if len(centres) == 0:
+        return float("nan")
+    c = np.asarray(centres)
+    a = lambda x: np.linalg.norm(x[c + 1] - 2 * x[c] + x[c - 1], axis=-1)  # noqa: E731
+    return 1000 * float(np.linalg.norm(a(gt) - a(pred), axis=-1).mean())
+
+
+def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float,
+              person: np.ndarray | None = None) -> dict[str, float]:
     """The columns of the module docs for one phase's flattened pairs (NxJx3, metres)."""
     s2, R2, _ = umeyama(pred[:2].reshape(-1, 3), gt[:2].reshape(-1, 3))
     aligned, (sg, Rg, _) = align_global(pred, gt)
@@ -66,6 +80,9 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
     first = track == track[0]
     tt = frame[first] / fps
     slope = float(np.polyfit(tt, e_w[first], 1)[0]) if first.sum() > 2 else float("nan")
+    person = track if person is None else person
+    every = np.arange(1, len(pred) - 1)
+    cons = consecutive_triplets(track, person, frame)
     return {
         "w": 1000 * e_w.mean(),
         "w10": 1000 * joint_errors(align_first(pred, gt, 10), gt).mean() if len(pred) >= 10 else float("nan"),
@@ -78,6 +95,9 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
         "wa_root": 1000 * np.linalg.norm(root_p - root_g, axis=-1).mean(),
         "wa_local": 1000 * joint_errors(local, gt).mean(),
         "drift_mm_per_s": 1000 * slope,
+        "acc": acc_norm_at(pred, gt, every),
+        "acc_consecutive": acc_norm_at(pred, gt, cons),
+        "acc_broken_pct": 100.0 * (1 - len(cons) / max(len(every), 1)),
         "frames": len(pred),
     }
 
@@ -112,7 +132,7 @@ def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict
             if flat.n < 10:
                 continue
             rows.append({"seq": seq, "chunk": chunk_dir.name, "phase": name,
-                         **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps)})
+                         **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps, flat.person)})
     return rows
 
 
@@ -135,7 +155,7 @@ def main() -> None:
         print(df.to_string(index=False))
         last = df[df.phase == phases[-1]]
         print(f"\nmeans over {len(last)} chunks, {phases[-1]}:")
-        for k in ("w", "w10", "w_rs", "rot_deg", "scale_ratio", "orient_first_deg", "orient_deg", "wa", "wa_root", "wa_local", "drift_mm_per_s"):
+        for k in ("w", "w10", "w_rs", "rot_deg", "scale_ratio", "orient_first_deg", "orient_deg", "wa", "wa_root", "wa_local", "drift_mm_per_s", "acc", "acc_consecutive", "acc_broken_pct"):
             print(f"mean_{k}={last[k].mean():.3f}")
     if args.csv:
         df.to_csv(args.csv, index=False)

@@ -46,3 +46,19 @@ def test_a_turned_first_pose_shows_in_w_and_not_in_w_rs():
     assert d["w"] > 10 * d["w_rs"] and d["w"] > 150.0  # mm: 10 degrees over a 3 m walk
     assert d["drift_mm_per_s"] > 100.0
     assert d["wa"] < 10.0
+
+
+def test_acc_counts_the_triplets_across_a_track_boundary_and_acc_consecutive_does_not():
+    """Two tracks, each predicted exactly up to its own offset: within a track the accelerations
+    agree (``acc_consecutive`` 0), the official differencing over the flattened list spans the
+    boundary and sees a jump that the truth does not have."""
+    a, _, fa = walker(T=30, seed=1)
+    b, _, fb = walker(T=30, seed=2)
+    gt = np.concatenate([a, b + 5.0])
+    pred = np.concatenate([a + 0.3, b + 5.0 - 0.3])
+    track = np.r_[np.zeros(30, int), np.ones(30, int)]
+    frame = np.r_[fa, fb]
+    d = world_error.decompose(pred, gt, track, frame, 30.0)
+    assert d["acc_consecutive"] == pytest.approx(0.0, abs=1e-9)
+    assert d["acc"] > 10.0  # mm/frame²: two triplets of 58 carry a 0.6 m jump
+    assert d["acc_broken_pct"] == pytest.approx(100 * 2 / 58)

@@ -122,6 +122,29 @@ def test_joint_metrics_bundle_matches_the_single_functions():
     assert jm.pa_mpjpe == pytest.approx(M.pa_mpjpe(pred, gt))
     assert jm.pa_mpjpe <= jm.wa_mpjpe <= jm.w_mpjpe
     assert jm.n_triplets == n - 2 and jm.frame_w.shape == (n,)
+    assert jm.accel_official_consecutive == pytest.approx(jm.accel_official)  # one track, no gap: every triplet counts
+
+
+def test_the_consecutive_official_acc_leaves_out_boundaries_gaps_and_switches():
+    """Each track predicted exactly up to its own offset: inside a track the accelerations agree,
+    so only the triplets across the boundary (and the gap, and the identity switch) make the
+    official Acc non-zero; at consecutive (track, person) triplets it is 0."""
+    gt = _skeletons(20)
+    pred = gt.copy()
+    track = np.r_[np.zeros(10, int), np.ones(10, int)]
+    person = np.r_[np.zeros(10, int), np.zeros(5, int), np.ones(5, int)]  # track 1 switches person at entry 15
+    frame = np.r_[np.arange(10), np.arange(10)]
+    frame[5:] += 2  # a gap inside track 0 after entry 4
+    pred[10:] += 0.5
+    pred[15:] += 0.5  # the switch: another person's offset
+    pred[5:10] += 0.3  # the gap
+    c = M.consecutive_triplets(track, person, frame)
+    assert len(c) == 20 - 2 - 6  # centres 4, 5 (gap), 9, 10 (boundary), 14, 15 (switch) are out
+    assert M.accel_error_official_at(pred, gt, c) == pytest.approx(0.0, abs=1e-12)
+    assert M.accel_error_official(pred, gt) > 0.1
+    jm = M.joint_metrics(M.Flattened(pred, gt, track, person, frame), fps=30.0)
+    assert jm.accel_official_consecutive == pytest.approx(0.0, abs=1e-12) and jm.accel_official > 0.1
+    assert np.isnan(M.accel_error_official_at(pred, gt, np.zeros(0, int)))
 
 
 def test_joint_protocols():

@@ -285,6 +285,7 @@ def _metric_columns(ph: PhasePrediction, jm, cm, missing: int, heights: Mapping[
         "wa_mpjpe_mm": 1000.0 * jm.wa_mpjpe if jm else nan,
         "accel_mm": 1000.0 * jm.accel_official if jm else nan,
         "pa_mpjpe_mm": 1000.0 * jm.pa_mpjpe if jm else nan,
+        "accel_cons_mm": 1000.0 * jm.accel_official_consecutive if jm else nan,
         "accel_ms2": jm.accel if jm else nan,
         "ate_m": cm.ate if cm else nan,
         "ate_pct": cm.ate_pct if cm else nan,

@@ -144,9 +144,18 @@ def accel_error_official(pred: np.ndarray, gt: np.ndarray) -> float:
     """
     if len(pred) < 3:
         return float("nan")
-    a_gt = np.linalg.norm(gt[2:] - 2 * gt[1:-1] + gt[:-2], axis=-1)  # (N-2, J)
-    a_pr = np.linalg.norm(pred[2:] - 2 * pred[1:-1] + pred[:-2], axis=-1)
-    return float(np.linalg.norm(a_gt - a_pr, axis=-1).mean())
+    return accel_error_official_at(pred, gt, np.arange(1, len(pred) - 1))
+
+
+def accel_error_official_at(pred: np.ndarray, gt: np.ndarray, centres: np.ndarray) -> float:
+    """:func:`accel_error_official` at the triplet centres ``centres`` (M,) only (m/frame²; NaN
+    without centres). At :func:`consecutive_triplets` it leaves out the triplets that span a track
+    boundary, a gap or an identity switch of the association, where the flattened truth "jumps"."""
+    c = np.asarray(centres, np.int64)
+    if len(c) == 0:
+        return float("nan")
+    a = lambda x: np.linalg.norm(x[c + 1] - 2 * x[c] + x[c - 1], axis=-1)  # noqa: E731  (M, J)
+    return float(np.linalg.norm(a(gt) - a(pred), axis=-1).mean())
 
 
 def consecutive_triplets(track: np.ndarray, person: np.ndarray, frame: np.ndarray) -> np.ndarray:
@@ -193,6 +202,7 @@ class JointMetrics:
     wa_mpjpe: float
     pa_mpjpe: float
     accel_official: float  # m/frame², SLAHMR's acc_norm
+    accel_official_consecutive: float  # m/frame², the same at consecutive (track, person) triplets only
     accel: float  # m/s², mean per-joint |Δa| over consecutive triplets
     n_frames: int
     n_triplets: int
@@ -207,7 +217,7 @@ def joint_metrics(flat: Flattened, fps: float, n_align: int = 2) -> JointMetrics
     n = flat.n
     nan = np.full(n, np.nan)
     if n == 0:
-        return JointMetrics(*(float("nan"),) * 5, 0, 0, nan, nan, nan, None)
+        return JointMetrics(*(float("nan"),) * 6, 0, 0, nan, nan, nan, None)
     pred, gt = flat.pred, flat.gt
     frame_w = joint_errors(align_first(pred, gt, n_align), gt) if n >= n_align else nan
     aligned, tf = align_global(pred, gt)
@@ -220,6 +230,7 @@ def joint_metrics(flat: Flattened, fps: float, n_align: int = 2) -> JointMetrics
         wa_mpjpe=float(frame_wa.mean()),
         pa_mpjpe=float(frame_pa.mean()),
         accel_official=accel_error_official(pred, gt),
+        accel_official_consecutive=accel_error_official_at(pred, gt, centres),
         accel=accel_error(pred @ R_rigid.T, gt, centres, fps),
         n_frames=n,
         n_triplets=len(centres),

@@ -35,6 +35,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "wa_mpjpe_mm": ("mm", "WA-MPJPE: one similarity fitted on all evaluated frames"),
     "accel_mm": ("mm/frame²", "Acc, SLAHMR's definition: per frame, L2 over joints of the difference of acceleration magnitudes"),
     "pa_mpjpe_mm": ("mm", "PA-MPJPE: similarity per frame"),
+    "accel_cons_mm": ("mm/frame²", "Acc at the triplets of three consecutive frames of one (track, person) pair only: without those that span a track boundary, a gap or an identity switch of the association"),
     "accel_ms2": ("m/s²", "standard acceleration error: mean per-joint |a_gt - a_pred| over consecutive-frame triplets"),
     "ate_m": ("m", "camera ATE (RMSE) after Sim(3) alignment of camera centres"),
     "ate_pct": ("%", "ATE as a percentage of the ground-truth camera path length"),
@@ -47,7 +48,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "height_err_cm": ("cm", "fitted rest-mesh stature minus the true stature, mean over the matched tracks"),
     "height_abs_err_cm": ("cm", "the same, absolute"),
     "n_frames": ("", "evaluated (track, frame) pairs"),
-    "n_triplets": ("", "consecutive-frame triplets used by accel_ms2"),
+    "n_triplets": ("", "consecutive-frame triplets used by accel_ms2 and accel_cons_mm"),
     "pred_missing": ("", "matched person-frames where the phase has no prediction"),
     "gt_frames": ("", "valid ground-truth person-frames"),
     "gt_no_box": ("", "valid ground-truth person-frames without enough confident keypoints for a box"),
@@ -60,7 +61,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "flags": ("", "no_frames | few_frames | cam_degenerate (';'-separated)"),
     "ground": ("", "the phase's use of the scene's ground: found | oracle (benchmarks) | none (its objective uses one, there was none) | '' (does not apply)"),
 }
-METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm", "pa_mpjpe_mm", "accel_ms2", "ate_m", "ate_pct", "rre_deg", "are_deg", "alpha_err_pct",
+METRICS = ("w_mpjpe_mm", "wa_mpjpe_mm", "accel_mm", "pa_mpjpe_mm", "accel_cons_mm", "accel_ms2", "ate_m", "ate_pct", "rre_deg", "are_deg", "alpha_err_pct",
            "wa_scale", "height_err_cm", "height_abs_err_cm")
 COUNTS = ("n_frames", "n_triplets", "pred_missing", "gt_frames", "gt_no_box", "gt_unmatched", "matched", "pred_frames", "pred_unmatched")
 
@@ -78,6 +79,7 @@ _MD_COLUMNS = {
     "wa_mpjpe_mm": "WA-MPJPE",
     "accel_mm": "Acc",
     "pa_mpjpe_mm": "PA-MPJPE",
+    "accel_cons_mm": "Acc (consecutive)",
     "accel_ms2": "Acc (m/s²)",
     "ate_m": "ATE (m)",
     "ate_pct": "ATE (%)",
@@ -145,7 +147,7 @@ def _fmt(v: Any, digits: int = 1) -> str:
     return f"{v:.{digits}f}"
 
 
-_DIGITS = {"accel_ms2": 2, "ate_m": 3, "rre_deg": 2, "are_deg": 2, "alpha_err_pct": 1, "ate_pct": 1, "accel_mm": 2, "wa_scale": 3}
+_DIGITS = {"accel_ms2": 2, "ate_m": 3, "rre_deg": 2, "are_deg": 2, "alpha_err_pct": 1, "ate_pct": 1, "accel_mm": 2, "accel_cons_mm": 2, "wa_scale": 3}
 
 
 def markdown_table(table: pd.DataFrame, dataset: str, paper: Mapping[str, Mapping[str, float]] | None = None) -> str:

@@ -14,9 +14,9 @@ from conftest import REPO
 from slahmr import ConfigError, InputError
 from slahmr.datasets.base import window_chunk_names, window_chunks
 from slahmr.evaluation.metrics import w_mpjpe
-from slahmr.geometry import camera_centers
+from slahmr.geometry import camera_centers, slerp_rotmats
 from slahmr.pipeline import Plan
-from slahmr.stitch import Similarity, Window, blend_weights, stitch_windows
+from slahmr.stitch import Similarity, Window, blend_weights, slerp_mean, stitch_windows
 
 
 def _plan(tmp_path: Path, frames=(700, 120), windows=None, steps=None) -> Plan:
@@ -180,6 +180,32 @@ def test_longvideo_stitch_reconciles_scale_and_blends():
     assert part["track_mask"][1, :100].all() and not part["track_mask"][1, 100:].any()
     assert (part["vis"][1, 100:] == -1).all()
     np.testing.assert_allclose(part["joints"][1, :100], truth["joints"][1, :100], atol=1e-6)
+
+
+def test_longvideo_slerp_mean_is_the_successive_slerp_vectorised():
+    """The batched blend against the element-wise successive slerp it replaces (scipy's Slerp per
+    element): three windows, weights with zeros (skipped), an element without any weight (the
+    identity); exact for two rotations at their weights."""
+    g = np.random.default_rng(7)
+    K, shape = 3, (4, 5)
+    R = Rotation.random(K * 20, random_state=3).as_matrix().reshape(K, *shape, 3, 3)
+    w = g.uniform(size=(K, *shape)) * (g.uniform(size=(K, *shape)) > 0.3)
+    w[:, 0, 0] = 0.0
+    s = w.sum(0)
+    w = np.where(s > 0, w / np.where(s > 0, s, 1), 0.0)
+    ref = np.empty((*shape, 3, 3))
+    for i in np.ndindex(*shape):
+        acc, acc_w = None, 0.0
+        for k in np.flatnonzero(w[(slice(None), *i)] > 0):
+            wk = w[(k, *i)]
+            acc = R[(k, *i)] if acc is None else slerp_rotmats(np.array([0.0, 1.0]), np.stack([acc, R[(k, *i)]]), np.array([wk / (acc_w + wk)]))[0]
+            acc_w += wk
+        ref[i] = np.eye(3) if acc is None else acc
+    out = slerp_mean(R, w)
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+    np.testing.assert_array_equal(out[0, 0], np.eye(3))
+    two = slerp_mean(R[:2, 0, 1][:, None], np.array([[0.25], [0.75]]))[0]
+    np.testing.assert_allclose(two, slerp_rotmats(np.array([0.0, 1.0]), R[:2, 0, 1], np.array([0.75]))[0], atol=1e-12)
 
 
 def test_longvideo_blend_weights_cross_fade():

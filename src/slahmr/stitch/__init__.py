@@ -22,7 +22,7 @@ own SfM scale α). :func:`stitch_windows` joins their last-stage results:
    pelvis), their shape is that of the first window that fitted the track.
 3. **Blend**: where windows overlap, each frame's values are a weighted mean of the windows'
    (weights rising linearly from a window's inner edge: a linear cross-fade for two windows),
-   rotations by slerp (:func:`slahmr.geometry.slerp_rotmats`).
+   rotations by slerp (:func:`slerp_mean`).
 
 The floor is the anchor's; each window's floor, mapped, is compared with it
 (``floor_offset_m``, ``floor_angle_deg``). Pure numpy (the floor vectors through
@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..geometry import camera_centers, project_so3, slerp_rotmats, umeyama
+from ..geometry import camera_centers, project_so3, umeyama
 
 ALIGN = ("cameras", "joints")
 
@@ -285,18 +285,25 @@ def blend_weights(windows: Sequence[Window], n_frames: int) -> np.ndarray:
 
 def slerp_mean(R: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Weighted slerp of rotations ``R (K,...,3,3)`` with weights ``w (K,...)`` (summing to 1 over
-    K; zero-weight entries are skipped): successive slerps, exact for K = 2."""
-    out = np.empty(R.shape[1:])
-    flatR, flatw = R.reshape(R.shape[0], -1, 3, 3), w.reshape(w.shape[0], -1)
-    res = out.reshape(-1, 3, 3)
-    for i in range(flatR.shape[1]):
-        acc, acc_w = None, 0.0
-        for k in np.flatnonzero(flatw[:, i] > 0):
-            wk = flatw[k, i]
-            acc = flatR[k, i] if acc is None else slerp_rotmats(np.array([0.0, 1.0]), np.stack([acc, flatR[k, i]]), np.array([wk / (acc_w + wk)]))[0]
-            acc_w += wk
-        res[i] = acc if acc is not None else np.eye(3)
-    return out
+    K; zero-weight entries are skipped): successive slerps, exact for K = 2. Where every weight is
+    0 the identity. Vectorised over ``...``: one batched geodesic step per window, ``acc <- acc
+    exp(t log(acc^T R_k))`` with ``t = w_k / (w_1 + ... + w_k)``."""
+    R = np.asarray(R, np.float64)
+    K = R.shape[0]
+    flatR, flatw = R.reshape(K, -1, 3, 3), np.asarray(w, np.float64).reshape(K, -1)
+    acc = np.broadcast_to(np.eye(3), flatR.shape[1:]).copy()
+    acc_w = np.zeros(flatR.shape[1])
+    for k in range(K):
+        on = flatw[k] > 0
+        first = on & (acc_w == 0)
+        acc[first] = flatR[k, first]
+        step = on & ~first
+        if step.any():
+            t = flatw[k, step] / (acc_w[step] + flatw[k, step])
+            rel = Rotation.from_matrix(np.swapaxes(acc[step], -1, -2) @ flatR[k, step]).as_rotvec()
+            acc[step] = acc[step] @ Rotation.from_rotvec(rel * t[:, None]).as_matrix()
+        acc_w[on] += flatw[k, on]
+    return acc.reshape(R.shape[1:])
 
 
 def stitch_windows(windows: Sequence[Window], n_frames: int, align: str = "cameras") -> dict:

@@ -23,7 +23,7 @@ the same 14 evaluation joints and frames as the report:
 - ``acc``: SLAHMR's ``acc_norm`` as the report's Acc (mm/frame², differenced over the flattened
   list as the official code does: across track boundaries, gaps and the association's identity
   switches), ``acc_consecutive`` the same at the triplets of three consecutive frames of one
-  (track, person) pair only, and ``acc_broken_pct`` the share of triplets that are not.
+  (track, person) pair only (the report's Acc (consecutive)), and ``acc_broken_pct`` the share of triplets that are not.
 
 The last lines are the means over the sequences (``mean_<column>=``). Nothing is written except
 ``--csv``. It does not run any fit.
@@ -41,7 +41,14 @@ import pandas as pd
 from slahmr import artifacts
 from slahmr.config import read_yaml, section_params, step_params
 from slahmr.evaluation.joints import resolve_protocol
-from slahmr.evaluation.metrics import align_first, align_global, consecutive_triplets, flatten_matched, joint_errors
+from slahmr.evaluation.metrics import (
+    accel_error_official_at,
+    align_first,
+    align_global,
+    consecutive_triplets,
+    flatten_matched,
+    joint_errors,
+)
 from slahmr.evaluation.phases import read_stages
 from slahmr.evaluation.run import phase_predictions, truth_and_keypoints
 from slahmr.geometry.alignment import apply_similarity, umeyama
@@ -52,15 +59,6 @@ ROOT = (2, 3)  # the hips of the 14 evaluation joints: the pelvis is their midpo
 def angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
     return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
-
-
-def acc_norm_at(pred: np.ndarray, gt: np.ndarray, centres: np.ndarray) -> float:
-    """SLAHMR's ``acc_norm`` (mm/frame², the report's Acc) at the given triplet centres only."""
-    if len(centres) == 0:
-        return float("nan")
-    c = np.asarray(centres)
-    a = lambda x: np.linalg.norm(x[c + 1] - 2 * x[c] + x[c - 1], axis=-1)  # noqa: E731
-    return 1000 * float(np.linalg.norm(a(gt) - a(pred), axis=-1).mean())
 
 
 def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float,
@@ -95,8 +93,8 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
         "wa_root": 1000 * np.linalg.norm(root_p - root_g, axis=-1).mean(),
         "wa_local": 1000 * joint_errors(local, gt).mean(),
         "drift_mm_per_s": 1000 * slope,
-        "acc": acc_norm_at(pred, gt, every),
-        "acc_consecutive": acc_norm_at(pred, gt, cons),
+        "acc": 1000 * accel_error_official_at(pred, gt, every),
+        "acc_consecutive": 1000 * accel_error_official_at(pred, gt, cons),
         "acc_broken_pct": 100.0 * (1 - len(cons) / max(len(every), 1)),
         "frames": len(pred),
     }

@@ -169,6 +169,8 @@ def markdown_table(table: pd.DataFrame, dataset: str, paper: Mapping[str, Mappin
         "W-MPJPE: one similarity (with scale) fitted on the first two evaluated frames (track-major order), applied to all; "
         "WA-MPJPE: one similarity over the chunk; PA-MPJPE: one per frame; all in mm. "
         "Acc: SLAHMR's acc_norm in mm/frame² (per frame, L2 over joints of the difference of acceleration magnitudes); "
+        "Acc (consecutive): the same at the triplets of three consecutive frames of one (track, person) pair only (the official "
+        "Acc also differences across track ends, gaps and identity switches of the association); "
         "Acc (m/s²): mean per-joint norm of the acceleration difference over consecutive frames. "
         "Camera columns (where ground-truth cameras exist): ATE after Sim(3) alignment of camera centres, "
         "RRE/ARE mean rotation errors, α err = |α/α_true − 1|. "

@@ -54,6 +54,43 @@ def fitted(tmp_path_factory):
     return {"tmp": tmp, "work": work, "paths": paths, "spec": spec, "body": body}
 
 
+def test_bvh_of_a_track_with_a_gap_keeps_the_chunk_time(fitted, tmp_path):
+    """A gap inside a track: its BVH still runs from the track's first to its last frame at the
+    chunk's frame time, the gap's frames interpolated and listed in world.json; the frames with a
+    result re-import onto the exported joints (1 mm), the filled ones lie between their neighbours."""
+    from dataclasses import replace
+
+    from slahmr.evaluation.export_cli import bvh_world, write_bvh_files
+    from slahmr.evaluation.phases import available_phases, read_phase, read_stages
+
+    arts = read_stages({"stage1": fitted["work"] / "stage1.h5", "stage2": fitted["work"] / "stage2.h5"})
+    phase, art = [pa for pa in available_phases(arts, exported=True) if pa[0].export == "stage2"][0]
+    d = read_phase(art, phase)
+    mask = d.track_mask.copy()
+    idx = np.flatnonzero(mask[0])
+    gap = idx[8:13]
+    mask[0, gap] = False
+    d = replace(d, track_mask=mask)
+    world = bvh_world(art)
+    write_bvh_files(d, world, fitted["body"], ["000", "001"], 30.0, tmp_path)
+    meta = json.loads((tmp_path / "bvh" / "world.json").read_text())
+    assert meta["tracks"]["000"] == {"first_frame": int(idx[0]), "num_frames": int(idx[-1] - idx[0] + 1), "filled_frames": gap.tolist()}
+    assert meta["tracks"]["001"]["filled_frames"] == []
+    motion = read_bvh(tmp_path / "bvh" / "000.bvh")
+    assert motion.num_frames == idx[-1] - idx[0] + 1 and motion.frame_time == pytest.approx(1 / 30)
+    _, pos = motion.world()
+    pos = pos[:, [motion.skeleton.index(n) for n in SMPL_JOINTS]]
+    M = np.asarray(meta["matrix"])
+    expected = d.joints[0].astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+    rows = idx - idx[0]
+    keep = ~np.isin(idx, gap)
+    assert np.abs(pos[rows[keep]] - expected[idx[keep]]).max() < 1e-3
+    root = pos[:, 0]
+    a, b = root[gap[0] - idx[0] - 1], root[gap[-1] - idx[0] + 1]
+    for f in gap - idx[0]:  # the filled pelvis lies inside the box of its two neighbours with results
+        assert np.all(root[f] >= np.minimum(a, b) - 1e-9) and np.all(root[f] <= np.maximum(a, b) + 1e-9)
+
+
 def test_evaluate_every_phase(fitted):
     w = fitted["work"]
     ev = evaluate_files(

@@ -35,6 +35,7 @@ from .. import InputError, artifacts
 from ..body import load_body_model
 from ..config import JSON_OPTION, parse_params_arg
 from ..frames import frame_paths
+from ..geometry.interpolation import fill_gaps_linear, fill_gaps_rotations
 from ..mocap.export import write_body_bvh
 from ..optim.floor import floor_from_vector  # the optimiser's torch stack (stage 3 floors)
 from .export import WORLD, make_world_results, shape_key, write_world_results
@@ -142,25 +143,48 @@ def write_phase_results(
     return written
 
 
+def bvh_track_frames(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The frames a track's BVH holds: ``(frames, filled)``, every frame from its first result to
+    its last (so the BVH's frame time is the chunk's), ``filled`` (bool, same length) where the
+    track has no result and the motion is interpolated. ``mask`` (T,) bool, at least one True."""
+    idx = np.flatnonzero(mask)
+    frames = np.arange(idx[0], idx[-1] + 1)
+    return frames, ~np.asarray(mask, bool)[frames]
+
+
 def write_bvh_files(d: PhaseData, world: BvhWorld, body, track_ids: Sequence[str], fps: float, out_dir: Path) -> list[Path]:
-    """``bvh/<track>.bvh`` of every track with at least two frames, and ``bvh/world.json``."""
+    """``bvh/<track>.bvh`` of every track with at least two frames, and ``bvh/world.json``.
+
+    A track's BVH runs from its first to its last frame with a result at the chunk's fps; the
+    frames of a gap inside it (no result: occluded, or a window of a long video that lost it) are
+    interpolated (slerp of the root and of every joint's rotation, linear translation) and listed
+    in ``world.json`` (``tracks``: ``first_frame`` in the chunk, ``num_frames``, ``filled_frames``)."""
     shape = torch.as_tensor(d.params["shape"], dtype=torch.float64)
     written = []
+    meta = world.to_json(d.phase.export)
     if len(track_ids) == 0:  # a chunk without people (a window of a long video): the world only
-        return [_write_json(out_dir / "bvh" / "world.json", world.to_json(d.phase.export))]
+        return [_write_json(out_dir / "bvh" / "world.json", {**meta, "tracks": {}})]
     with torch.no_grad():
         rest = body.rest_joints(shape).numpy()  # (B,22,3) model frame
+    tracks = {}
     for b, tid in enumerate(track_ids):
-        idx = np.flatnonzero(d.track_mask[b])
-        if idx.size < 2:
+        valid = np.asarray(d.track_mask[b], bool)
+        if valid.sum() < 2:
             continue
+        frames, filled = bvh_track_frames(valid)
+        ok = ~filled
         J0 = rest[b, 0]
-        Rr = Rotation.from_rotvec(np.asarray(d.params["root_orient"][b, idx], np.float64)).as_matrix()
+        Rr = Rotation.from_rotvec(np.asarray(d.params["root_orient"][b, frames], np.float64)).as_matrix()
         root = Rotation.from_matrix(world.R[None] @ Rr).as_rotvec()
-        trans = (world.R @ (np.asarray(d.params["trans"][b, idx], np.float64) + J0).T).T + world.t - J0
-        pose = np.asarray(d.params["pose_body"][b, idx], np.float64)
+        trans = (world.R @ (np.asarray(d.params["trans"][b, frames], np.float64) + J0).T).T + world.t - J0
+        pose = np.asarray(d.params["pose_body"][b, frames], np.float64)  # (n,21,3)
+        if filled.any():
+            root = fill_gaps_rotations(root, ok)[0]
+            trans = fill_gaps_linear(trans, ok)[0]
+            pose = np.stack([fill_gaps_rotations(pose[:, j], ok)[0] for j in range(pose.shape[1])], 1)
         written.append(write_body_bvh(out_dir / "bvh" / f"{tid}.bvh", root, pose, trans, rest[b], fps))
-    written.append(_write_json(out_dir / "bvh" / "world.json", world.to_json(d.phase.export)))
+        tracks[str(tid)] = {"first_frame": int(frames[0]), "num_frames": int(len(frames)), "filled_frames": [int(f) for f in frames[filled]]}
+    written.append(_write_json(out_dir / "bvh" / "world.json", {**meta, "tracks": tracks}))
     return written
 
 

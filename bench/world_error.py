@@ -32,7 +32,6 @@ The last lines are the means over the sequences (``mean_<column>=``). Nothing is
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -40,25 +39,21 @@ import pandas as pd
 
 from slahmr import artifacts
 from slahmr.config import read_yaml, section_params, step_params
+from slahmr.evaluation.evaluate import evaluated_pairs
 from slahmr.evaluation.joints import resolve_protocol
 from slahmr.evaluation.metrics import (
+    EVAL14_HIPS,
+    accel_error_official,
     accel_error_official_at,
     align_first,
     align_global,
     consecutive_triplets,
-    flatten_matched,
     joint_errors,
 )
 from slahmr.evaluation.phases import read_stages
 from slahmr.evaluation.run import phase_predictions, truth_and_keypoints
 from slahmr.geometry.alignment import apply_similarity, umeyama
-
-ROOT = (2, 3)  # the hips of the 14 evaluation joints: the pelvis is their midpoint
-
-
-def angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
+from slahmr.geometry.rotations import angle_between, rotation_angle
 
 
 def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float,
@@ -71,21 +66,20 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
     t_rs = c_g - sg * Rg @ c_p
     w_rs = joint_errors(apply_similarity(sg, Rg, t_rs, pred.reshape(-1, 3)).reshape(pred.shape), gt)
     e_w = joint_errors(align_first(pred, gt, 2), gt)
-    root_p, root_g = aligned[:, ROOT].mean(1), gt[:, ROOT].mean(1)
+    root_p, root_g = aligned[:, list(EVAL14_HIPS)].mean(1), gt[:, list(EVAL14_HIPS)].mean(1)  # the pelvis: mid-hips
     local = aligned - root_p[:, None] + root_g[:, None]
     _, Rf, _ = umeyama(aligned, gt, with_scale=False)  # per frame: the body's orientation error left after WA
-    rot_f = np.degrees(np.arccos(np.clip((np.trace(Rf, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
+    rot_f = np.degrees(rotation_angle(Rf))
     first = track == track[0]
     tt = frame[first] / fps
     slope = float(np.polyfit(tt, e_w[first], 1)[0]) if first.sum() > 2 else float("nan")
     person = track if person is None else person
-    every = np.arange(1, len(pred) - 1)
     cons = consecutive_triplets(track, person, frame)
     return {
         "w": 1000 * e_w.mean(),
         "w10": 1000 * joint_errors(align_first(pred, gt, 10), gt).mean() if len(pred) >= 10 else float("nan"),
         "w_rs": 1000 * w_rs.mean(),
-        "rot_deg": angle_deg(R2, Rg),
+        "rot_deg": float(np.degrees(angle_between(R2, Rg))),
         "scale_ratio": float(s2 / sg),
         "orient_first_deg": float(rot_f[:2].mean()),
         "orient_deg": float(rot_f.mean()),
@@ -93,40 +87,34 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
         "wa_root": 1000 * np.linalg.norm(root_p - root_g, axis=-1).mean(),
         "wa_local": 1000 * joint_errors(local, gt).mean(),
         "drift_mm_per_s": 1000 * slope,
-        "acc": 1000 * accel_error_official_at(pred, gt, every),
+        "acc": 1000 * accel_error_official(pred, gt),
         "acc_consecutive": 1000 * accel_error_official_at(pred, gt, cons),
-        "acc_broken_pct": 100.0 * (1 - len(cons) / max(len(every), 1)),
+        "acc_broken_pct": 100.0 * (1 - len(cons) / max(len(pred) - 2, 1)),
         "frames": len(pred),
     }
 
 
 def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict) -> list[dict]:
     d = Path(work) / spec["name"] / seq
+    chunks = [c for c in sorted(d.glob("shot-*")) + sorted(d.glob("[0-9]*-[0-9]*")) if (c / "evaluate.h5").exists()]
+    if not chunks:
+        return []
+    p = step_params("evaluate", (cfg.get("steps") or {}).get("evaluate") or {})
+    body_p = section_params("body", cfg.get("body") or {})
+    protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
+    fr = artifacts.read(d / "frames.h5", "frames")
+    fps = float(fr.attrs["fps"])
     rows = []
-    for chunk_dir in sorted(d.glob("shot-*")) + sorted(d.glob("[0-9]*-[0-9]*")):
-        ev_path = chunk_dir / "evaluate.h5"
-        if not ev_path.exists():
-            continue
-        p = step_params("evaluate", (cfg.get("steps") or {}).get("evaluate") or {})
-        body_p = section_params("body", cfg.get("body") or {})
-        protocol = resolve_protocol(p["joints"], body_p["backend"], body_p["h36m_regressor"])
+    for chunk_dir in chunks:
         stages = read_stages({k: chunk_dir / f"{k}.h5" if (chunk_dir / f"{k}.h5").exists() else None for k in ("stage1", "stage2", "stage3")})
         preds, ids, fi = phase_predictions(stages, protocol)
-        fr = artifacts.read(d / "frames.h5", "frames")
         gt, _ = truth_and_keypoints(spec, seq, fr, fi, protocol, p, body_p, d / "keypoints.h5", ids, "fitted")
-        ev = artifacts.read(ev_path, "evaluate")
-        match = np.asarray(ev["match"])
-        fps = float(fr.attrs["fps"])
+        match = np.asarray(artifacts.read(chunk_dir / "evaluate.h5", "evaluate")["match"])
         for name in phases:
             ph = preds.get(name)
             if ph is None or ph.failed:
                 continue
-            pj = np.asarray(ph.joints, np.float64)
-            pm = np.asarray(ph.track_mask, bool) & np.isfinite(pj).all((-1, -2))
-            gv = np.zeros_like(pm)
-            b, t = np.nonzero(match >= 0)
-            gv[b, t] = gt.valid[match[b, t], t]
-            flat = flatten_matched(pj, gt.joints, match, gv & pm)
+            flat, _, _ = evaluated_pairs(ph.joints, ph.track_mask, gt, match)
             if flat.n < 10:
                 continue
             rows.append({"seq": seq, "chunk": chunk_dir.name, "phase": name,

@@ -30,7 +30,7 @@ from .association import associate_keypoints
 from .body_size import height_errors
 from .cameras import camera_centres, camera_metrics
 from .joints import PROTOCOLS
-from .metrics import EVAL14_HIPS, flatten_matched, joint_metrics
+from .metrics import EVAL14_HIPS, Flattened, flatten_matched, joint_metrics
 
 log = logging.getLogger(__name__)
 
@@ -302,6 +302,22 @@ def _metric_columns(ph: PhasePrediction, jm, cm, missing: int, heights: Mapping[
     }
 
 
+def evaluated_pairs(joints: np.ndarray, track_mask: np.ndarray, truth: GroundTruth, match: np.ndarray) -> tuple[Flattened, np.ndarray, np.ndarray]:
+    """The (track, frame) pairs a phase is evaluated on: predicted (``track_mask`` and finite
+    joints), matched to a person (``match`` BxT, -1 none) whose ground truth is valid there.
+
+    Returns ``(flat, predicted (BxT), truth_valid (BxT))``: the pairs flattened
+    (:func:`~slahmr.evaluation.metrics.flatten_matched`, float64), the predicted mask and the
+    matched person's validity per (track, frame).
+    """
+    pj = np.asarray(joints, np.float64)
+    pm = np.asarray(track_mask, bool) & np.isfinite(pj).all((-1, -2))
+    gvm = np.zeros(pm.shape, bool)
+    b, t = np.nonzero(match >= 0)
+    gvm[b, t] = truth.valid[match[b, t], t]
+    return flatten_matched(pj, truth.joints, match, gvm & pm), pm, gvm
+
+
 def _evaluate_phase(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray, fps: float, params: EvalParams, where: str) -> _PhaseResult:
     """Joint and camera metrics of one phase against the associated ground truth (``match`` BxT)."""
     B, T = match.shape
@@ -312,12 +328,8 @@ def _evaluate_phase(ph: PhasePrediction, truth: GroundTruth, match: np.ndarray, 
         res.columns = _metric_columns(ph, None, None, 0, _height_columns(ph, truth, match))
         return res
     pj = _check("joints", ph.joints, (B, T, J, 3), where).astype(np.float64)
-    pm = _check("track_mask", ph.track_mask, (B, T), where).astype(bool) & np.isfinite(pj).all((-1, -2))
+    flat, pm, gvm = evaluated_pairs(pj, _check("track_mask", ph.track_mask, (B, T), where), truth, match)
     res.mask = pm
-    gvm = np.zeros((B, T), bool)
-    b, t = np.nonzero(match >= 0)
-    gvm[b, t] = truth.valid[match[b, t], t]
-    flat = flatten_matched(pj, truth.joints, match, gvm & pm)
     jm = joint_metrics(flat, fps, params.n_align)
     if jm.n_frames == 0:
         res.flags.append("no_frames")

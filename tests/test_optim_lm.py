@@ -32,6 +32,12 @@ def small_motion() -> HumorModel:
     return m
 
 
+def whole_track(steps: int) -> dict:
+    """A schedule of ``steps`` L-BFGS steps over the whole tracks that never stops early."""
+    return {"chunk_size": None, "init_steps": steps, "chunk_steps": steps, "max_chunk_steps": steps, "min_chunk_steps": steps,
+            "small_change": 0.0, "neg_change": -1e30}
+
+
 @pytest.fixture(scope="module")
 def problem():
     chunk, _, body, prior, s2, p = stage2_start(B=2, T=6)
@@ -134,9 +140,7 @@ def test_lm_goes_below_lbfgs_with_its_budget_deterministically(problem):
     banded LM solver".)"""
     scene, v0, w = problem
     w = {**w, "pose_prior": 0.0, "shape_prior": 0.0, "motion_prior": 0.0, "contact_height": 0.0}
-    whole = {"chunk_size": None, "init_steps": 12, "chunk_steps": 12, "max_chunk_steps": 12, "min_chunk_steps": 12,
-             "small_change": 0.0, "neg_change": -1e30}
-    ref = optimise(scene, v0, w, whole, 12, {"lr": 1.0, "max_iter": 50, "history_size": 100, "tolerance_change": 1e-14}, True)
+    ref = optimise(scene, v0, w, whole_track(12), 12, {"lr": 1.0, "max_iter": 50, "history_size": 100, "tolerance_change": 1e-14}, True)
     opts = {**LM, "max_iter": 12, "tolerance": 1e-12, "probes": 1000}
     lm = optimise(scene, v0, w, {}, None, {}, True, solver="lm", lm=opts)
     with torch.no_grad():
@@ -182,12 +186,8 @@ def test_lm_and_lbfgs_agree_on_the_minimum_of_the_squares():
     f_lm = total(lm.vars)
     assert f_lm < 0.1 * lm.run.history["total"][0]
 
-    def whole(steps):
-        return {"chunk_size": None, "init_steps": steps, "chunk_steps": steps, "max_chunk_steps": steps, "min_chunk_steps": steps,
-                "small_change": 0.0, "neg_change": -1e30}
-
     lb = {"lr": 1.0, "max_iter": 100, "history_size": 100, "tolerance_change": 1e-15}
-    polish = optimise(scene, lm.vars, w, whole(10), 10, lb, True)
+    polish = optimise(scene, lm.vars, w, whole_track(10), 10, lb, True)
     f_polish = total(polish.vars)
     assert f_polish == pytest.approx(f_lm, rel=1e-9, abs=0.0), (f_lm, f_polish)
     with torch.no_grad():
@@ -196,7 +196,7 @@ def test_lm_and_lbfgs_agree_on_the_minimum_of_the_squares():
     torch.testing.assert_close(j_polish, j_lm, rtol=0.0, atol=1e-6)  # metres
 
     budget = 5 * lm.run.evaluations
-    ref = optimise(scene, v0, w, whole(budget // 100), budget // 100, lb, True)
+    ref = optimise(scene, v0, w, whole_track(budget // 100), budget // 100, lb, True)
     assert ref.run.evaluations <= budget + 100
     assert total(ref.vars) > f_lm
 

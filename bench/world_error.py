@@ -25,8 +25,13 @@ the same 14 evaluation joints and frames as the report:
   switches), ``acc_consecutive`` the same at the triplets of three consecutive frames of one
   (track, person) pair only (the report's Acc (consecutive)), and ``acc_broken_pct`` the share of triplets that are not.
 
-The last lines are the means over the sequences (``mean_<column>=``). Nothing is written except
-``--csv``. It does not run any fit.
+The last lines are the means over the sequences (``mean_<column>=``). ``--ends N`` adds the body
+orientation error (after WA's alignment, as ``orient_deg``) by a frame's distance from its track's
+first and last evaluated frame, pooled over the sequences' tracks: ``ends_start_deg=`` (frames
+0..N-1 after the start), ``ends_end_deg=`` (0..N-1 before the end) and ``ends_mid_deg=`` (the frames
+at least N from both), per phase: whether the track starts are worse than the rest because they
+are ends (both ends worse: the temporal terms' one-sided support) or because they are starts.
+Nothing is written except ``--csv``. It does not run any fit.
 """
 
 from __future__ import annotations
@@ -56,6 +61,14 @@ from slahmr.geometry.alignment import apply_similarity, umeyama
 from slahmr.geometry.rotations import angle_between, rotation_angle
 
 
+def orientation_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(N,) degrees: each frame's body orientation error after WA's alignment (a rotation fitted
+    to its joints, ``orient_deg``'s per-frame values)."""
+    aligned, _ = align_global(pred, gt)
+    _, Rf, _ = umeyama(aligned, gt, with_scale=False)
+    return np.degrees(rotation_angle(Rf))
+
+
 def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float,
               person: np.ndarray | None = None) -> dict[str, float]:
     """The columns of the module docs for one phase's flattened pairs (NxJx3, metres)."""
@@ -68,8 +81,7 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
     e_w = joint_errors(align_first(pred, gt, 2), gt)
     root_p, root_g = aligned[:, list(EVAL14_HIPS)].mean(1), gt[:, list(EVAL14_HIPS)].mean(1)  # the pelvis: mid-hips
     local = aligned - root_p[:, None] + root_g[:, None]
-    _, Rf, _ = umeyama(aligned, gt, with_scale=False)  # per frame: the body's orientation error left after WA
-    rot_f = np.degrees(rotation_angle(Rf))
+    rot_f = orientation_errors(pred, gt)  # per frame: the body's orientation error left after WA
     first = track == track[0]
     tt = frame[first] / fps
     slope = float(np.polyfit(tt, e_w[first], 1)[0]) if first.sum() > 2 else float("nan")
@@ -94,7 +106,28 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
     }
 
 
-def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict) -> list[dict]:
+def end_profile(rot_deg: np.ndarray, track: np.ndarray, frame: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    """Sums and counts of per-frame values ``rot_deg`` (N,) by distance from the track's first and
+    last evaluated frame: ``start_sum``/``start_n`` and ``end_sum``/``end_n`` (n,) for distances
+    0..n-1, ``mid_sum``/``mid_n`` () for the frames at least ``n`` from both (pooled over calls by
+    adding them)."""
+    out = {k: np.zeros(n) for k in ("start_sum", "start_n", "end_sum", "end_n")}
+    out.update(mid_sum=np.zeros(()), mid_n=np.zeros(()))
+    for t in np.unique(track):
+        m = track == t
+        f, r = frame[m], rot_deg[m]
+        i0, i1 = f - f.min(), f.max() - f
+        for key, i in (("start", i0), ("end", i1)):
+            near = i < n
+            np.add.at(out[f"{key}_sum"], i[near], r[near])
+            np.add.at(out[f"{key}_n"], i[near], 1)
+        mid = (i0 >= n) & (i1 >= n)
+        out["mid_sum"] += r[mid].sum()
+        out["mid_n"] += mid.sum()
+    return out
+
+
+def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict, ends: int = 0) -> list[dict]:
     d = Path(work) / spec["name"] / seq
     chunks = [c for c in sorted(d.glob("shot-*")) + sorted(d.glob("[0-9]*-[0-9]*")) if (c / "evaluate.h5").exists()]
     if not chunks:
@@ -117,8 +150,10 @@ def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict
             flat, _, _ = evaluated_pairs(ph.joints, ph.track_mask, gt, match)
             if flat.n < 10:
                 continue
-            rows.append({"seq": seq, "chunk": chunk_dir.name, "phase": name,
-                         **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps, flat.person)})
+            row = {"seq": seq, "chunk": chunk_dir.name, "phase": name, **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps, flat.person)}
+            if ends:
+                row["_ends"] = end_profile(orientation_errors(flat.pred, flat.gt), flat.track, flat.frame, ends)
+            rows.append(row)
     return rows
 
 
@@ -127,15 +162,17 @@ def main() -> None:
     ap.add_argument("work", type=Path, help="a bench/accuracy.py work folder (holds config.yaml)")
     ap.add_argument("--phases", default="stage 2 (w/o last stage),stage 3 (full system)", help="comma-separated phase names of the report")
     ap.add_argument("--csv", type=Path, default=None)
+    ap.add_argument("--ends", type=int, default=0, metavar="N", help="print the orientation error by distance (0..N-1 frames) from the track ends")
     args = ap.parse_args()
     cfg = read_yaml(args.work / "config.yaml", "the accuracy run's config")
     phases = [s.strip() for s in args.phases.split(",") if s.strip()]
     rows = []
     for spec in cfg["datasets"]:
         for s in spec["options"]["specs"]:
-            rows += sequence_rows(Path(cfg["work_dir"]), spec, s["name"], phases, cfg)
+            rows += sequence_rows(Path(cfg["work_dir"]), spec, s["name"], phases, cfg, args.ends)
     if not rows:
         raise SystemExit(f"{args.work}: no evaluated chunk found")
+    profiles = [(r["phase"], r.pop("_ends")) for r in rows if "_ends" in r]
     df = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_columns", 20, "display.float_format", "{:.1f}".format):
         print(df.to_string(index=False))
@@ -143,6 +180,16 @@ def main() -> None:
         print(f"\nmeans over {len(last)} chunks, {phases[-1]}:")
         for k in ("w", "w10", "w_rs", "rot_deg", "scale_ratio", "orient_first_deg", "orient_deg", "wa", "wa_root", "wa_local", "drift_mm_per_s", "acc", "acc_consecutive", "acc_broken_pct"):
             print(f"mean_{k}={last[k].mean():.3f}")
+    for name in phases if args.ends else []:
+        got = [e for ph, e in profiles if ph == name]
+        if not got:
+            continue
+        tot = {k: sum(e[k] for e in got) for k in got[0]}
+        fmt = lambda s, c: " ".join(f"{x:.1f}" for x in s / np.maximum(c, 1))  # noqa: E731
+        print(f"\n{name}: orientation error (deg) by frames from the track ends ({int(tot['start_n'][0])} tracks)")
+        print(f"ends_start_deg={fmt(tot['start_sum'], tot['start_n'])}")
+        print(f"ends_end_deg={fmt(tot['end_sum'], tot['end_n'])}")
+        print(f"ends_mid_deg={float(tot['mid_sum'] / max(tot['mid_n'], 1)):.1f}")
     if args.csv:
         df.to_csv(args.csv, index=False)
 

@@ -62,3 +62,27 @@ def test_acc_counts_the_triplets_across_a_track_boundary_and_acc_consecutive_doe
     assert d["acc_consecutive"] == pytest.approx(0.0, abs=1e-9)
     assert d["acc"] > 10.0  # mm/frame²: two triplets of 58 carry a 0.6 m jump
     assert d["acc_broken_pct"] == pytest.approx(100 * 2 / 58)
+
+
+def test_the_end_profile_counts_distances_from_each_tracks_own_ends():
+    """Two tracks of 10 and 6 evaluated frames (the second from frame 20): values equal to the
+    distance from the start come back as 0, 1, 2 at the start; at the end the value sums are those of
+    each track's last frames; the middle holds the frames at least 3 from both ends."""
+    track = np.r_[np.zeros(10, int), np.ones(6, int)]
+    frame = np.r_[np.arange(10), 20 + np.arange(6)]
+    value = (frame - np.where(track == 0, 0, 20)).astype(float)  # distance from the track's start
+    e = world_error.end_profile(value, track, frame, 3)
+    assert e["start_n"].tolist() == [2, 2, 2] and (e["start_sum"] / e["start_n"]).tolist() == [0, 1, 2]
+    assert e["end_n"].tolist() == [2, 2, 2]
+    assert e["end_sum"].tolist() == [9 + 5, 8 + 4, 7 + 3]
+    assert e["mid_n"] == 4 + 0 and e["mid_sum"] == 3 + 4 + 5 + 6
+
+
+def test_orientation_errors_are_the_per_frame_turn_left_after_wa():
+    gt, track, frame = walker(T=40)
+    pred = gt.copy()
+    R = Rotation.from_euler("z", 8, degrees=True).as_matrix()
+    c = gt[5].mean(0)
+    pred[5] = (gt[5] - c) @ R.T + c
+    rot = world_error.orientation_errors(pred, gt)
+    assert rot[5] == pytest.approx(8.0, abs=0.5) and np.delete(rot, 5).max() < 0.5

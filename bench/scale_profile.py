@@ -1,10 +1,11 @@
 """Is the camera scale determined on a sequence? Stage 3's objective with alpha frozen on a grid.
 
     PYTHONPATH=src python bench/scale_profile.py work/demo/cross2 --alphas 2.2,3.2,3.675 \\
-        --steps 150 [--free] [--gt work/synth/demo/cross2/gt.npz] [--priors JSON] [--nll quadratic]
+        --steps 150 [--free] [--gt work/synth/demo/cross2/gt.npz] [--priors JSON] [--nll quadratic] [--ground none]
 
 Starts from the sequence's ``shot-0/stage2.h5`` exactly as ``slahmr fit --stage 3`` does (the
-default objective and weights of ``steps.fit.stage3``, the configured priors' defaults), sets
+default objective and weights of ``steps.fit.stage3``, the configured priors' defaults, the floor
+α × the cameras step's ground where it found one; ``--ground none``: without it), sets
 alpha to each grid value (positions anchored to the scaled camera centres, so the 2D term is
 unchanged by the move), and runs ``--steps`` L-BFGS steps over the whole track with alpha frozen
 (``--free``: one more run from stage 2's alpha with alpha optimised). For each run it prints one
@@ -35,7 +36,7 @@ from slahmr import artifacts
 from slahmr.body.skeleton import EVAL14_FROM_SMPL22
 from slahmr.config import step_params
 from slahmr.evaluation.metrics import flatten_matched, wa_mpjpe
-from slahmr.optim.fit import load_models, load_motion_models
+from slahmr.optim.fit import load_models, load_motion_models, stage_ground
 from slahmr.optim.io import state_from_artifact
 from slahmr.optim.lbfgs import run_lbfgs, weighted_total
 from slahmr.optim.motion import MotionScene, weighted
@@ -54,6 +55,9 @@ def main() -> None:
     ap.add_argument("--priors", default="{}", help='the priors section as JSON, e.g. \'{"motion": "my/motion_prior.pt", "init_gmm": "my/init_state_gmm.npz"}\'')
     ap.add_argument("--nll", choices=("full", "quadratic"), default="full",
                     help="quadratic: a diagnostic objective without the NLL's log-variance part (not a pipeline option)")
+    ap.add_argument("--ground", choices=("cameras", "none"), default="cameras",
+                    help="cameras: the cameras step's ground in shot-0/cameras.h5, as the pipeline (the default objective's "
+                         "floor = alpha x the ground); none: without it (the objective before the ground, 2026-12-17)")
     ap.add_argument("--oracle-ground", type=Path, default=None,
                     help="the synthetic sequence's folder (gt.npz, cameras_gt.npz): its true floor in SfM units is the ground "
                          "(ORACLE, bench/oracle_ground.py), the floor alpha x it (default objective)")
@@ -74,7 +78,7 @@ def main() -> None:
     motion, init_gmm, desc = load_motion_models(priors, torch.float32)
     chunk = load_chunk(d / "frames.h5", d / "tracks.h5", d / "keypoints.h5", shot / "cameras.h5", p["min_track_frames"], p["max_tracks"], dtype=torch.float32)
     s2 = state_from_artifact(artifacts.read(shot / "stage2.h5", "stage2"), torch.float32)
-    ground = StageGround()
+    ground = stage_ground(shot / "cameras.h5", None, p["ground"]) if a.ground == "cameras" else StageGround()
     if a.oracle_ground is not None:
         from oracle_ground import oracle_ground
 
@@ -83,7 +87,8 @@ def main() -> None:
     floors, floor_index, on_ground = stage3_floors(chunk, world_joints(body, s2), s2, cfg["floor"], ground)
     gt = np.load(a.gt) if a.gt is not None else None
     match = artifacts.read(shot / "evaluate.h5", "evaluate")["match"] if gt is not None else None
-    print(f"sequence={d} tracks={chunk.B} frames={chunk.T} stage2_alpha={float(s2.log_alpha.exp()):.4f} motion_prior={desc!r} nll={a.nll}")
+    print(f"sequence={d} tracks={chunk.B} frames={chunk.T} stage2_alpha={float(s2.log_alpha.exp()):.4f} motion_prior={desc!r} nll={a.nll} "
+          f"ground={ground.ground.status if ground.ground is not None else 'none'}")
 
     runs = [(float(x), False) for x in a.alphas.split(",") if x.strip()]
     if a.free:

@@ -61,17 +61,18 @@ from slahmr.geometry.alignment import apply_similarity, umeyama
 from slahmr.geometry.rotations import angle_between, rotation_angle
 
 
-def orientation_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """(N,) degrees: each frame's body orientation error after WA's alignment (a rotation fitted
-    to its joints, ``orient_deg``'s per-frame values)."""
-    aligned, _ = align_global(pred, gt)
+def orientation_errors(aligned: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(N,) degrees: each frame's body orientation error left after WA's alignment (``aligned``:
+    the prediction under :func:`align_global`), a rotation fitted to its joints; ``orient_deg``'s
+    per-frame values."""
     _, Rf, _ = umeyama(aligned, gt, with_scale=False)
     return np.degrees(rotation_angle(Rf))
 
 
 def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.ndarray, fps: float,
-              person: np.ndarray | None = None) -> dict[str, float]:
-    """The columns of the module docs for one phase's flattened pairs (NxJx3, metres)."""
+              person: np.ndarray | None = None, ends: int = 0) -> dict[str, float]:
+    """The columns of the module docs for one phase's flattened pairs (NxJx3, metres); with
+    ``ends`` > 0 also ``_ends``, the :func:`end_profile` of the per-frame orientation errors."""
     s2, R2, _ = umeyama(pred[:2].reshape(-1, 3), gt[:2].reshape(-1, 3))
     aligned, (sg, Rg, _) = align_global(pred, gt)
     # WA's rotation and scale, the translation that puts the first 2 frames' centroid on the truth's
@@ -81,13 +82,13 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
     e_w = joint_errors(align_first(pred, gt, 2), gt)
     root_p, root_g = aligned[:, list(EVAL14_HIPS)].mean(1), gt[:, list(EVAL14_HIPS)].mean(1)  # the pelvis: mid-hips
     local = aligned - root_p[:, None] + root_g[:, None]
-    rot_f = orientation_errors(pred, gt)  # per frame: the body's orientation error left after WA
+    rot_f = orientation_errors(aligned, gt)  # per frame: the body's orientation error left after WA
     first = track == track[0]
     tt = frame[first] / fps
     slope = float(np.polyfit(tt, e_w[first], 1)[0]) if first.sum() > 2 else float("nan")
     person = track if person is None else person
     cons = consecutive_triplets(track, person, frame)
-    return {
+    out = {
         "w": 1000 * e_w.mean(),
         "w10": 1000 * joint_errors(align_first(pred, gt, 10), gt).mean() if len(pred) >= 10 else float("nan"),
         "w_rs": 1000 * w_rs.mean(),
@@ -104,6 +105,9 @@ def decompose(pred: np.ndarray, gt: np.ndarray, track: np.ndarray, frame: np.nda
         "acc_broken_pct": 100.0 * (1 - len(cons) / max(len(pred) - 2, 1)),
         "frames": len(pred),
     }
+    if ends:
+        out["_ends"] = end_profile(rot_f, track, frame, ends)
+    return out
 
 
 def end_profile(rot_deg: np.ndarray, track: np.ndarray, frame: np.ndarray, n: int) -> dict[str, np.ndarray]:
@@ -150,10 +154,8 @@ def sequence_rows(work: Path, spec: dict, seq: str, phases: list[str], cfg: dict
             flat, _, _ = evaluated_pairs(ph.joints, ph.track_mask, gt, match)
             if flat.n < 10:
                 continue
-            row = {"seq": seq, "chunk": chunk_dir.name, "phase": name, **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps, flat.person)}
-            if ends:
-                row["_ends"] = end_profile(orientation_errors(flat.pred, flat.gt), flat.track, flat.frame, ends)
-            rows.append(row)
+            rows.append({"seq": seq, "chunk": chunk_dir.name, "phase": name,
+                         **decompose(flat.pred, flat.gt, flat.track, flat.frame, fps, flat.person, ends)})
     return rows
 
 

@@ -84,5 +84,5 @@ def test_orientation_errors_are_the_per_frame_turn_left_after_wa():
     R = Rotation.from_euler("z", 8, degrees=True).as_matrix()
     c = gt[5].mean(0)
     pred[5] = (gt[5] - c) @ R.T + c
-    rot = world_error.orientation_errors(pred, gt)
+    rot = world_error.orientation_errors(world_error.align_global(pred, gt)[0], gt)
     assert rot[5] == pytest.approx(8.0, abs=0.5) and np.delete(rot, 5).max() < 0.5
